@@ -1,0 +1,19 @@
+# Fig. 10: sweep of the time-varying KL weight beta = min(10^(a t - b), c) on Distracted DMC
+# walker-walk, MInCo, varying c, the ceiling (the final beta; Table II: 0.15), the other two at Table II's
+# walker-walk values. The paper does not list the values it swept: these bracket Table II's
+# value by a factor of 10 (a, c) or by one (b).
+name: tvd_sweep_c
+description: "Fig. 10: MInCo on walker-walk, sweep of the TVD parameter c"
+methods: [minco]
+tasks: [dmc_distracted:walker-walk]
+axes:
+  kl.c: [0.015, 0.15, 1.5]
+seeds: 5
+videos:
+  train: data/kinetics400/driving_car/train
+  eval: data/kinetics400/driving_car/eval
+budget:
+  total_env_steps: 1000000
+overrides:
+  env.action_repeat: 2
+  env.time_limit: 1000

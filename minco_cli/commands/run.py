@@ -1,0 +1,205 @@
+"""``minco run``, ``minco ablate``, ``minco status`` and ``minco bench runner``.
+
+Thin layers over :mod:`minco_cli.runner.api`: parse options, print tables, map outcomes to exit
+codes (0 all done, 1 some job failed, 2 bad input, 130 stopped by Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from minco_cli.runner.ablate import DEFAULT_ABLATION_RECIPE, ablation
+from minco_cli.runner.queue import JobRow
+from minco_cli.runner.api import ExitCode, RunOptions, RunResult, known_states, plan, run_grid, status_rows
+from minco_cli.runner.bench import BUSY_GOAL, OVERHEAD_GOAL_S, bench_runner
+from minco_cli.runner.execute import DEFAULT_JOB_FN
+from minco_cli.runner.expand import Job
+from minco_cli.runner.paths import UnsafePathError, find_recipe
+from minco_cli.runner.recipe import RecipeError, load_recipe
+
+console = Console()
+error_console = Console(stderr=True)
+
+ResultsOption = Annotated[Path, typer.Option("--results", help="results root (holds queue.sqlite and every run)")]
+DryRunOption = Annotated[bool, typer.Option("--dry-run", help="print the job table and count; run nothing")]
+ForceOption = Annotated[bool, typer.Option("--force", help="train again jobs that are already done")]
+WorkersOption = Annotated[int | None, typer.Option(min=1, help="jobs at once (default: the recipe's resources.workers)")]
+BackendOption = Annotated[str, typer.Option(help="local (subprocesses) or ray")]
+AddressOption = Annotated[str | None, typer.Option(help="Ray cluster address (default: start a local Ray)")]
+LimitOption = Annotated[int, typer.Option(help="dry run: rows shown (0: all)")]
+JobOption = Annotated[str, typer.Option(hidden=True, help="job callable module:function (tests, benchmarks)")]
+
+_BAD_INPUT = (RecipeError, FileNotFoundError, UnsafePathError)
+
+
+def _fail(error: Exception) -> typer.Exit:
+    error_console.print(f"[red]error:[/red] {error}", highlight=False)
+    return typer.Exit(ExitCode.BAD_INPUT)
+
+
+def _options(results: Path, workers: int | None, backend: str, address: str | None, force: bool, job: str) -> RunOptions:
+    if backend not in ("local", "ray"):
+        raise _fail(ValueError(f"--backend must be local or ray, got {backend!r}"))
+    chosen: Literal["local", "ray"] = "ray" if backend == "ray" else "local"
+    return RunOptions(results=results, workers=workers, backend=chosen, address=address, force=force,
+                      job_fn=job, argv=list(sys.argv))
+
+
+def _split(values: Sequence[str]) -> list[str]:
+    """``["a,b", "c"]`` -> ``["a", "b", "c"]``: list options may be repeated or comma-separated."""
+    return [item.strip() for value in values for item in value.split(",") if item.strip()]
+
+
+def job_table(jobs: Sequence[Job], states: Sequence[str], limit: int) -> Table:
+    """The dry-run table: one row per job (the first ``limit``; 0: all)."""
+    table = Table(title=None, show_lines=False)
+    for column in ("#", "recipe", "method", "task", "seed", "variables", "hash", "state"):
+        table.add_column(column, overflow="fold")
+    shown = list(zip(jobs, states))[: limit or None]
+    for index, (job, state) in enumerate(shown, start=1):
+        variables = ", ".join(f"{key}={value}" for key, value in job.variables.items())
+        table.add_row(str(index), job.recipe, job.method, job.task, str(job.seed), variables, job.short_hash, state)
+    return table
+
+
+def _print_plan(jobs: Sequence[Job], results: Path, duplicates: int, limit: int) -> None:
+    states = known_states(results, jobs)
+    console.print(job_table(jobs, states, limit))
+    if limit and len(jobs) > limit:
+        console.print(f"... {len(jobs) - limit} more (--limit 0 shows all)")
+    done = sum(state == "done" for state in states)
+    console.print(f"run directories: {results}/<recipe>/<method>/<task>/seed<k>-<hash>/", highlight=False)
+    merged = f", {duplicates} duplicate grid point(s) merged" if duplicates else ""
+    console.print(f"{len(jobs)} job(s), {done} already done, {len(jobs) - done} to run{merged}")
+
+
+def _print_failure(row: JobRow, results: Path, label: str = "failed") -> None:
+    console.print(f"[red]{label}[/red] {escape(f'{row.method} {row.task} seed {row.seed}: {row.error}')}\n"
+                  f"       log: {escape(str(results / row.run_dir / 'log.txt'))}", highlight=False)
+
+
+def _finish(result: RunResult, results: Path) -> None:
+    counts = result.counts
+    console.print(f"{counts['done']} done, {counts['failed']} failed, {counts['queued']} queued, "
+                  f"{counts['running']} running")
+    for row in result.failed:
+        _print_failure(row, results)
+    if result.exit_code == ExitCode.INTERRUPTED:
+        console.print("stopped; run the same command again to resume")
+    raise typer.Exit(result.exit_code)
+
+
+def run_command(
+    recipe: Annotated[str | None, typer.Argument(help="recipe file, or a shipped recipe's name (default: quickstart)")] = None,
+    results: ResultsOption = Path("results"),
+    dry_run: DryRunOption = False,
+    force: ForceOption = False,
+    workers: WorkersOption = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
+    limit: LimitOption = 100,
+    job: JobOption = DEFAULT_JOB_FN,
+) -> None:
+    """Run every job of RECIPE that is not done yet (under any recipe); resumes after a crash or Ctrl-C."""
+    try:
+        loaded, grid = plan(recipe)
+        if dry_run:
+            _print_plan(grid.jobs, results, grid.duplicates, limit)
+            raise typer.Exit(ExitCode.OK)
+        result = run_grid(loaded, grid.jobs, _options(results, workers, backend, address, force, job), console)
+    except _BAD_INPUT as error:
+        raise _fail(error) from None
+    _finish(result, results)
+
+
+def ablate_command(
+    drop: Annotated[list[str], typer.Option(help="component(s) to drop: simsiam, tvd, inv (repeat or comma-separate)")],
+    recipe: Annotated[str, typer.Option(help="recipe whose base method is ablated")] = DEFAULT_ABLATION_RECIPE,
+    base: Annotated[str, typer.Option(help="base method of the recipe")] = "minco",
+    tasks: Annotated[list[str], typer.Option(help="only these tasks of the recipe")] = [],
+    seeds: Annotated[list[str], typer.Option(help="only these seeds (may be new ones)")] = [],
+    results: ResultsOption = Path("results"),
+    dry_run: DryRunOption = False,
+    force: ForceOption = False,
+    workers: WorkersOption = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
+    limit: LimitOption = 100,
+    job: JobOption = DEFAULT_JOB_FN,
+) -> None:
+    """Run the variants of the base method without the dropped components, only what is not done yet."""
+    try:
+        seed_values = [int(seed) for seed in _split(seeds)]
+    except ValueError:
+        raise _fail(ValueError(f"--seeds takes integers, got {', '.join(seeds)}")) from None
+    try:
+        loaded = load_recipe(find_recipe(recipe))
+        planned = ablation(loaded, _split(drop), base=base, tasks=_split(tasks), seeds=seed_values)
+        base_states = known_states(results, planned.base_jobs)
+        console.print(f"compared with {len(planned.base_jobs)} {base} run(s), "
+                      f"{base_states.count('done')} of them done")
+        if dry_run:
+            _print_plan(planned.variants.jobs, results, planned.variants.duplicates, limit)
+            raise typer.Exit(ExitCode.OK)
+        options = _options(results, workers, backend, address, force, job)
+        result = run_grid(planned.recipe, planned.variants.jobs, options, console)
+    except _BAD_INPUT as error:
+        raise _fail(error) from None
+    _finish(result, results)
+
+
+def status_command(
+    results: Annotated[Path, typer.Argument(help="results root")] = Path("results"),
+    recipe: Annotated[str | None, typer.Option(help="only the jobs of this recipe (by name)")] = None,
+) -> None:
+    """Show every job's state; for failures, the error and the log path."""
+    try:
+        rows = status_rows(results, recipe)
+    except FileNotFoundError as error:
+        raise _fail(error) from None
+    table = Table()
+    for column in ("state", "recipe", "method", "task", "seed", "hash", "tries"):
+        table.add_column(column, overflow="fold")
+    colours = {"done": "green", "failed": "red", "running": "cyan", "queued": "yellow"}
+    for row in rows:
+        colour = colours[row.state]
+        table.add_row(f"[{colour}]{row.state}[/{colour}]", row.recipe, row.method, row.task, str(row.seed),
+                      row.hash[:8], f"{row.attempts}/{row.max_attempts}")
+    console.print(table)
+    totals: dict[str, Any] = {state: sum(row.state == state for row in rows) for state in colours}
+    console.print(", ".join(f"{count} {state}" for state, count in totals.items()))
+    for row in rows:
+        if row.state == "failed" or (row.state == "queued" and row.error):
+            _print_failure(row, results, "failed" if row.state == "failed" else "last error")
+
+
+def bench_runner_command(
+    jobs: Annotated[int, typer.Option(min=1, help="stand-in jobs in the queue")] = 20,
+    job_seconds: Annotated[float, typer.Option(min=0.0, help="length of each stand-in job")] = 2.0,
+    workers: Annotated[int, typer.Option(min=1, help="workers")] = 2,
+) -> None:
+    """Queue overhead per job and worker busy fraction over a queue of equal short stand-in jobs."""
+    result = bench_runner(jobs=jobs, job_seconds=job_seconds, workers=workers)
+    table = Table(title="runner overhead (local backend, stand-in jobs)")
+    for column in ("jobs", "workers", "job length", "wall", "busy", "goal", "overhead / job", "goal"):
+        table.add_column(column, justify="right")
+
+    def mark(ok: bool) -> str:
+        return "[green]met[/green]" if ok else "[red]missed[/red]"
+
+    table.add_row(
+        str(result.jobs), str(result.workers), f"{result.job_seconds:.2f} s", f"{result.wall_s:.1f} s",
+        f"{result.busy_fraction:.1%}", f"{mark(result.busy_fraction >= BUSY_GOAL)} (>= {BUSY_GOAL:.0%})",
+        f"{result.overhead_per_job_s:.3f} s", f"{mark(result.overhead_per_job_s < OVERHEAD_GOAL_S)} (< {OVERHEAD_GOAL_S:.0f} s)",
+    )
+    console.print(table)
+    if result.failed:
+        console.print(f"[red]{result.failed} stand-in job(s) failed[/red]")

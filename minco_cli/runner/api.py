@@ -1,0 +1,169 @@
+"""The runner's Python API, which the ``minco run / ablate / status`` commands wrap.
+
+Exit codes: 0 every job done, 1 some job failed, 2 bad input (nothing ran), 130 stopped by
+Ctrl-C (a later run resumes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import IntEnum
+from pathlib import Path
+from typing import Literal
+
+from rich.console import Console
+
+from .display import ProgressDisplay
+from .execute import DEFAULT_JOB_FN, Payload
+from .expand import Grid, Job, expand
+from .local import LocalBackend, slot_environments
+from .paths import find_recipe
+from .provenance import collect_provenance
+from .queue import Claim, EnqueueReport, JobQueue, JobRow
+from .recipe import VIDEO_KEYS, Problem, Recipe, load_recipe
+from .scheduler import Backend, drive, stop
+from .tracking import TrackingSettings, wandb_installed
+
+
+class ExitCode(IntEnum):
+    """Process exit codes of ``minco run`` and ``minco ablate``."""
+
+    OK = 0
+    FAILED = 1
+    BAD_INPUT = 2
+    INTERRUPTED = 130
+
+
+@dataclass
+class RunOptions:
+    """How to run a grid (everything but the grid itself)."""
+
+    results: Path = Path("results")
+    workers: int | None = None
+    backend: Literal["local", "ray"] = "local"
+    address: str | None = None
+    force: bool = False
+    job_fn: str = DEFAULT_JOB_FN
+    live: bool | None = None
+    argv: list[str] | None = None
+    stale_after_s: float = 60.0
+
+
+@dataclass
+class RunResult:
+    """How a run ended."""
+
+    exit_code: ExitCode
+    counts: dict[str, int]
+    failed: list[JobRow] = field(default_factory=list)
+    enqueued: EnqueueReport | None = None
+
+
+def plan(recipe_ref: str | Path | None) -> tuple[Recipe, Grid]:
+    """Load and expand a recipe (a path or a shipped recipe's name); raises RecipeError/FileNotFoundError."""
+    recipe = load_recipe(find_recipe(recipe_ref))
+    return recipe, expand(recipe)
+
+
+def known_states(results: Path, jobs: Sequence[Job]) -> list[str]:
+    """Each job's state in the queue under ``results`` (``new`` if not there), without writing anything."""
+    try:
+        queue = JobQueue(results, readonly=True)
+    except FileNotFoundError:
+        return ["new"] * len(jobs)
+    try:
+        states = queue.states()
+    finally:
+        queue.close()
+    return [states.get(job.hash, "new") for job in jobs]
+
+
+def input_problems(recipe: Recipe, jobs: Sequence[Job]) -> list[Problem]:
+    """What would make every job fail at once: missing videos, W&B asked for but not installed."""
+    problems = []
+    paths = sorted({job.config["env"][key.split(".")[1]] for job in jobs for key in VIDEO_KEYS} - {None})
+    for path in paths:
+        if not (glob.glob(path) if glob.has_magic(path) else os.path.exists(path)):
+            anchor = "the repository root" if recipe.spec.videos.relative_to == "repo" else "the recipe's directory"
+            problems.append(Problem(("videos",), f"no videos at {path} (relative paths are taken from {anchor})"))
+    if recipe.spec.logging.wandb != "off" and not wandb_installed():
+        problems.append(Problem(("logging", "wandb"), "W&B logging needs the wandb package: pip install wandb"))
+    return problems
+
+
+def make_backend(recipe: Recipe, options: RunOptions) -> Backend:
+    """The backend the options ask for, sized by ``--workers`` or the recipe's resources."""
+    resources = recipe.spec.resources
+    workers = options.workers or resources.workers
+    if options.backend == "ray":
+        from .ray_backend import RayBackend  # optional dependency
+
+        return RayBackend(workers, resources.threads_per_worker, resources.gpus, address=options.address)
+    return LocalBackend(slot_environments(workers, resources.threads_per_worker, resources.gpus))
+
+
+def run_grid(recipe: Recipe, jobs: Sequence[Job], options: RunOptions, console: Console) -> RunResult:
+    """Queue ``jobs`` under ``options.results`` and run what is not done yet; never raises for a job."""
+    problems = input_problems(recipe, jobs)
+    if problems:
+        raise recipe.error(problems)
+    queue = JobQueue(options.results, stale_after_s=options.stale_after_s)
+    try:
+        enqueued = queue.enqueue(jobs, max_attempts=recipe.spec.resources.max_attempts, force=options.force)
+        console.print(
+            f"{len(jobs)} job(s): {len(enqueued.done)} already done, {len(enqueued.new)} new, "
+            f"{len(enqueued.requeued)} to redo, {len(enqueued.pending)} queued or running"
+        )
+        interrupted = _run_queue(queue, recipe, options, console)
+        counts = queue.wanted_counts()
+        failed = queue.rows(wanted_only=True, states=("failed",))
+    finally:
+        queue.close()
+    if interrupted:
+        code = ExitCode.INTERRUPTED
+    else:
+        code = ExitCode.FAILED if counts["failed"] else ExitCode.OK
+    return RunResult(exit_code=code, counts=counts, failed=failed, enqueued=enqueued)
+
+
+def _run_queue(queue: JobQueue, recipe: Recipe, options: RunOptions, console: Console) -> bool:
+    """Drive the queue with the chosen backend; True if Ctrl-C stopped it."""
+    backend = make_backend(recipe, options)
+    provenance = collect_provenance(options.argv)
+    tracking = dataclasses.asdict(TrackingSettings(**recipe.spec.logging.model_dump()))
+
+    def make_payload(claim: Claim) -> Payload:
+        return Payload(job=claim.job.to_dict(), attempt=claim.attempt, run_dir=str(claim.run_dir),
+                       job_fn=options.job_fn, tracking=tracking, provenance=provenance)
+
+    live = console.is_terminal if options.live is None else options.live
+    display = ProgressDisplay(console, queue.root, backend.capacity, live=live)
+    try:
+        with display:
+            try:
+                drive(queue, backend, make_payload, display)
+            except KeyboardInterrupt:
+                stop(queue, backend, display)
+                return True
+    finally:
+        backend.close()
+    return False
+
+
+def run_recipe(recipe_ref: str | Path | None, options: RunOptions, console: Console) -> RunResult:
+    """Plan and run a recipe (RecipeError / FileNotFoundError for bad input)."""
+    recipe, grid = plan(recipe_ref)
+    return run_grid(recipe, grid.jobs, options, console)
+
+
+def status_rows(results: Path, recipe: str | None = None) -> list[JobRow]:
+    """Every job recorded under ``results`` (FileNotFoundError if nothing ran there)."""
+    queue = JobQueue(results, readonly=True)
+    try:
+        return queue.rows(recipe=recipe)
+    finally:
+        queue.close()

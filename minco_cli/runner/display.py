@@ -1,0 +1,141 @@
+"""The live view of a run: jobs done / running / failed, each running job's progress, and an ETA.
+
+A running job's environment step and last evaluation return come from its ``progress.json``,
+which the trainer rewrites atomically at every log point. Without a terminal (CI, pipes) the
+view prints one line per finished job instead of redrawing.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console, Group
+from rich.live import Live
+from rich.markup import escape
+from rich.table import Table
+from rich.text import Text
+
+from .queue import Claim, JobRow, Outcome
+
+
+def read_progress(run_dir: Path) -> dict[str, Any]:
+    """The job's ``progress.json``, or an empty dict while there is none (or it is being replaced)."""
+    try:
+        return json.loads((run_dir / "progress.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def eta_seconds(
+    finished_durations: Sequence[float],
+    running: Sequence[tuple[float, float | None]],
+    queued: int,
+    workers: int,
+) -> float | None:
+    """Seconds until all jobs are done, or None while nothing is known yet.
+
+    ``running`` holds ``(elapsed, fraction done or None)`` per running job. A job's duration is
+    the mean of the finished ones, else extrapolated from the running jobs' progress.
+    """
+    rates = [elapsed / fraction for elapsed, fraction in running if fraction and fraction > 0.01]
+    known = list(finished_durations) or rates
+    if not known:
+        return None
+    per_job = statistics.fmean(known)
+    left_running = sum(
+        elapsed * (1 - fraction) / fraction if fraction and fraction > 0.01 else max(per_job - elapsed, 0.0)
+        for elapsed, fraction in running
+    )
+    return (left_running + queued * per_job) / max(workers, 1)
+
+
+def format_duration(seconds: float | None) -> str:
+    """``3725`` -> ``1h02m``, ``75`` -> ``1m15s``, ``2.5`` -> ``2.5s``; None -> ``?``."""
+    if seconds is None:
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.1f}s"
+    minutes, secs = divmod(int(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
+
+
+class ProgressDisplay:
+    """Redraws the run's state (with a terminal) or logs finished jobs (without one)."""
+
+    def __init__(self, console: Console, root: Path, workers: int, *, live: bool, refresh_s: float = 0.5) -> None:
+        self.console = console
+        self.root = root
+        self.workers = workers
+        self.refresh_s = refresh_s
+        self._live = Live(console=console, auto_refresh=False, transient=False) if live else None
+        self._durations: list[float] = []
+        self._last_draw = 0.0
+
+    def __enter__(self) -> ProgressDisplay:
+        if self._live is not None:
+            self._live.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self._live is not None:
+            self._live.stop()
+
+    def note(self, message: str) -> None:
+        """Print a message above the live view."""
+        self.console.print(message)
+
+    def finished(self, claim: Claim, state: str, outcome: Outcome) -> None:
+        """Report one ended attempt."""
+        duration = time.time() - claim.claimed_at
+        if state == "done":
+            self._durations.append(duration)
+        job = claim.job
+        what = escape(f"{job.method} {job.task} seed {job.seed} ({job.short_hash})")
+        words = {"done": "[green]done[/]", "failed": "[red]failed[/]", "queued": "[yellow]retry[/]"}
+        reason = escape(f": {outcome.error}") if outcome.error and state != "done" else ""
+        if outcome.status == "interrupted":
+            self.console.print(f"[yellow]stopped[/] {what} (resumes from its last checkpoint)")
+        else:
+            self.console.print(f"{words.get(state, state)} {what} after {format_duration(duration)}{reason}",
+                               highlight=False)
+
+    def refresh(self, counts: dict[str, int], running: Sequence[JobRow], *, force: bool = False) -> None:
+        """Redraw, at most every ``refresh_s`` unless ``force``."""
+        now = time.time()
+        if self._live is None or (not force and now - self._last_draw < self.refresh_s):
+            return
+        self._last_draw = now
+        self._live.update(self._render(counts, running, now), refresh=True)
+
+    def _render(self, counts: dict[str, int], running: Sequence[JobRow], now: float) -> Group:
+        table = Table(box=None, pad_edge=False)
+        for column in ("method", "task", "seed", "try", "env step", "last eval", "elapsed"):
+            table.add_column(column, justify="right" if column in ("seed", "try", "env step", "last eval") else "left")
+        progress_points = []
+        for row in running:
+            progress = read_progress(self.root / row.run_dir)
+            step, total = progress.get("env_step"), progress.get("total_env_steps")
+            elapsed = now - (row.started or now)
+            fraction = step / total if isinstance(step, int | float) and total else None
+            progress_points.append((elapsed, fraction))
+            last_eval = progress.get("last_eval_return")
+            table.add_row(
+                row.method, row.task, str(row.seed), f"{row.attempts}/{row.max_attempts}",
+                f"{step:,}/{total:,}" if fraction is not None else "-",
+                f"{last_eval:.1f}" if isinstance(last_eval, int | float) else "-",
+                format_duration(elapsed),
+            )
+        eta = eta_seconds(self._durations, progress_points, counts.get("queued", 0), self.workers)
+        total_jobs = sum(counts.values())
+        header = Text.from_markup(
+            f"[green]{counts.get('done', 0)}[/] done, [cyan]{counts.get('running', 0)}[/] running, "
+            f"[red]{counts.get('failed', 0)}[/] failed, {counts.get('queued', 0)} queued of {total_jobs}"
+            f"   ETA {format_duration(eta)}"
+        )
+        return Group(header, table)

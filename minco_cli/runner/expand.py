@@ -1,0 +1,165 @@
+"""Expansion: a recipe becomes the list of jobs it describes, each fully resolved and hashed.
+
+Order is deterministic: methods x tasks x seeds x axes x toggles, each in the order the recipe
+lists it, axes in the order their keys appear. A job's hash is the SHA-256 of the canonical JSON
+of its resolved config, so the same job has the same hash on every machine and under every recipe.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from minco_cli.trainer.config import ConfigError
+from minco_cli.trainer.presets import resolve_config
+
+from .paths import REPO_ROOT
+from .recipe import VIDEO_KEYS, Location, MethodEntry, Problem, Recipe, global_settings, task_directory, variant_preset
+
+
+@dataclass(frozen=True)
+class Job:
+    """One training run: what it is, its resolved config, its hash and its run directory."""
+
+    recipe: str
+    method: str
+    preset: str
+    task: str
+    seed: int
+    variables: dict[str, Any]
+    config: dict[str, Any]
+    hash: str
+    run_dir: str
+
+    @property
+    def short_hash(self) -> str:
+        """The 8 hex digits in the run directory's name."""
+        return self.hash[:8]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form, as stored in the queue and sent to workers."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Job:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The jobs of a recipe, and how many grid points repeated an earlier job."""
+
+    jobs: list[Job]
+    duplicates: int
+
+
+def canonical_json(value: Any) -> str:
+    """The one JSON text of ``value``: sorted keys, no spaces, ASCII, no NaN."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def hash_view(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` as hashed: video paths relative to the repository root, so checkouts agree."""
+    view = json.loads(canonical_json(config))
+    for key in VIDEO_KEYS:
+        section, leaf = key.split(".")
+        value = view.get(section, {}).get(leaf)
+        if isinstance(value, str) and os.path.isabs(value):
+            view[section][leaf] = Path(os.path.relpath(value, REPO_ROOT)).as_posix()
+    return view
+
+
+def config_hash(config: Mapping[str, Any]) -> str:
+    """SHA-256 hex digest of the canonical JSON of :func:`hash_view` of ``config``."""
+    return hashlib.sha256(canonical_json(hash_view(config)).encode()).hexdigest()
+
+
+def anchor_path(value: str, anchor: Path) -> str:
+    """``value`` (a path or glob) made absolute against ``anchor`` and normalised."""
+    expanded = os.path.expanduser(value)
+    return os.path.normpath(expanded if os.path.isabs(expanded) else os.path.join(anchor, expanded))
+
+
+def expand(recipe: Recipe) -> Grid:
+    """Every job of ``recipe`` in order, duplicates (same hash) dropped; raises :class:`RecipeError`."""
+    jobs: list[Job] = []
+    seen: set[str] = set()
+    duplicates = 0
+    for job in _iterate_jobs(recipe):
+        if job.hash in seen:
+            duplicates += 1
+            continue
+        seen.add(job.hash)
+        jobs.append(job)
+    return Grid(jobs=jobs, duplicates=duplicates)
+
+
+def _iterate_jobs(recipe: Recipe) -> Iterator[Job]:
+    spec = recipe.spec
+    shared = {key: (location, value) for key, location, value in global_settings(spec)}
+    axis_keys = list(spec.axes)
+    axis_points = list(itertools.product(*(enumerate(spec.axes[key]) for key in axis_keys)))
+    toggles: list[str | None] = [None, *spec.toggles]
+    for method_index, method in enumerate(spec.methods):
+        for task in spec.tasks:
+            settings = dict(shared)
+            for key, value in spec.task_overrides.get(task, {}).items():
+                settings[key] = (("task_overrides", task, key), value)
+            for key, value in method.overrides.items():
+                settings[key] = (("methods", method_index, "overrides", key), value)
+            for seed in spec.seeds:
+                for point in axis_points:
+                    point_settings = dict(settings)
+                    for key, (value_index, value) in zip(axis_keys, point):
+                        point_settings[key] = (("axes", key, value_index), value)
+                    for toggle in toggles:
+                        yield _make_job(recipe, method_index, method, task, seed, point_settings, toggle)
+
+
+def _make_job(
+    recipe: Recipe,
+    method_index: int,
+    method: MethodEntry,
+    task: str,
+    seed: int,
+    settings: Mapping[str, tuple[Location, Any]],
+    toggle: str | None,
+) -> Job:
+    preset, label = method.preset, method.label
+    if toggle is not None:
+        preset = variant_preset(method.preset, toggle) or method.preset
+        label = f"{method.label}{preset[len(method.preset):]}"
+    overrides = {key: value for key, (_, value) in settings.items()}
+    for key in VIDEO_KEYS:
+        if isinstance(overrides.get(key), str):
+            overrides[key] = anchor_path(overrides[key], recipe.video_anchor)
+    try:
+        config = resolve_config(preset, task, seed, overrides).to_dict()
+    except ConfigError as error:
+        location, message = _blame(str(error), settings)
+        problem = Problem(location or ("methods", method_index), f"{message} (method {label}, task {task}, seed {seed})")
+        raise recipe.error([problem]) from None
+    variables: dict[str, Any] = {key: value for key, (location, value) in settings.items() if location[0] == "axes"}
+    if toggle is not None:
+        variables["toggle"] = toggle
+    digest = config_hash(config)
+    run_dir = f"{recipe.name}/{label}/{task_directory(task)}/seed{seed}-{digest[:8]}"
+    return Job(recipe.name, label, preset, task, seed, variables, config, digest, run_dir)
+
+
+def _blame(message: str, settings: Mapping[str, tuple[Location, Any]]) -> tuple[Location | None, str]:
+    """Where the setting a config error names was written (the longest key it mentions), and the
+    message without that key's own prefix, which the location already shows."""
+    named = [key for key in settings if key in message]
+    if not named:
+        return None, message
+    key = max(named, key=len)
+    return settings[key][0], message.removeprefix(f"{key}: ")

@@ -1,0 +1,421 @@
+"""Recipes: an experiment described once, in YAML, and validated before anything runs.
+
+A recipe names methods (trainer presets, optionally with overrides), tasks and seeds, and
+optionally global and per-task overrides, grid axes over any config key, component toggles, a
+budget, distractor videos, resources and logging. Every error names the file, the line and the
+key, and suggests the closest valid key or value. See :class:`RecipeSpec` for the schema.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PositiveInt, StrictInt, ValidationError
+
+from minco_cli.envs import UnknownTaskError, parse_task_id
+from minco_cli.trainer.config import ConfigError, RunConfig, ScheduleConfig, set_dotted
+from minco_cli.trainer.presets import PRESETS
+
+from .paths import REPO_ROOT, UnsafePathError, safe_component
+
+Location = tuple[str | int, ...]
+
+# Component toggles and the preset setting that says whether a method has the component.
+COMPONENTS = ("simsiam", "tvd", "inv")
+
+# Config keys the recipe sets through methods/tasks/seeds, never through overrides.
+_RESERVED_KEYS = {"method": "methods", "seed": "seeds", "env.task": "tasks"}
+VIDEO_KEYS = ("env.videos", "env.eval_videos")
+_DEFAULT_TREE = RunConfig().to_dict()
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MethodEntry(_Strict):
+    """A method of the grid: a trainer preset, an optional label and overrides on top of it."""
+
+    preset: str
+    name: str | None = Field(None, description="label used in the run directory; default: the preset")
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The name used in ``results/<recipe>/<label>/``."""
+        return self.name or self.preset
+
+
+def _method_from_string(value: Any) -> Any:
+    return {"preset": value} if isinstance(value, str) else value
+
+
+def _seeds_from_count(value: Any) -> Any:
+    # ``seeds: 5`` means seeds 0..4; bool is an int in Python, so it is left to fail as a list
+    if isinstance(value, int) and not isinstance(value, bool):
+        return list(range(value))
+    return value
+
+
+def _wandb_mode(value: Any) -> Any:
+    # YAML 1.1 reads a bare ``off`` as false
+    return "off" if value is False else value
+
+
+class Videos(_Strict):
+    """Distractor videos: a directory or glob for training and one for evaluation."""
+
+    train: str | None = None
+    eval: str | None = None
+    relative_to: Literal["repo", "recipe"] = Field(
+        "repo", description="anchor of relative paths: the repository root or the recipe's directory"
+    )
+
+
+class Resources(_Strict):
+    """How many jobs run at once and what each gets."""
+
+    workers: PositiveInt = 2
+    threads_per_worker: PositiveInt | None = Field(None, description="null: the CPU cores split between workers")
+    gpus: Literal["auto", "off"] = Field("auto", description="auto: one GPU per worker when there are GPUs")
+    max_attempts: PositiveInt = Field(3, description="tries per job before it is marked failed")
+
+
+class Logging(_Strict):
+    """Where metrics go besides the run directory."""
+
+    wandb: Annotated[Literal["off", "offline", "online"], BeforeValidator(_wandb_mode)] = "off"
+    project: str = "minco"
+    entity: str | None = None
+    csv: bool = Field(True, description="also write metrics.csv next to metrics.jsonl")
+
+
+NonEmptyList = Annotated[list[Any], Field(min_length=1)]
+
+
+class RecipeSpec(_Strict):
+    """The recipe schema: the YAML file's top-level keys."""
+
+    name: str | None = Field(None, description="results/<name>/; default: the file's stem")
+    description: str = ""
+    methods: Annotated[list[Annotated[MethodEntry, BeforeValidator(_method_from_string)]], Field(min_length=1)]
+    tasks: Annotated[list[str], Field(min_length=1)]
+    seeds: Annotated[list[StrictInt], BeforeValidator(_seeds_from_count), Field(min_length=1)] = [0]
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted config keys for every job")
+    task_overrides: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    axes: dict[str, NonEmptyList] = Field(default_factory=dict, description="grid over config keys")
+    toggles: list[Literal["simsiam", "tvd", "inv"]] = Field(
+        default_factory=list, description="also run each method with this component flipped"
+    )
+    budget: dict[str, Any] = Field(default_factory=dict, description="schedule.* settings")
+    videos: Videos = Videos()
+    resources: Resources = Resources()
+    logging: Logging = Logging()
+
+
+_SECTIONS: dict[str, type[BaseModel]] = {"videos": Videos, "resources": Resources, "logging": Logging}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a recipe, at a location such as ``("methods", 1, "preset")``."""
+
+    location: Location
+    message: str
+
+
+class RecipeError(ValueError):
+    """A recipe that cannot run; ``str()`` gives one ``file:line: key: message`` line per problem."""
+
+    def __init__(self, file: Path, problems: list[Problem], lines: Mapping[Location, int] | None = None) -> None:
+        self.file = file
+        self.problems = problems
+        self.lines = dict(lines or {})
+        super().__init__("\n".join(self._format(problem) for problem in problems))
+
+    def _format(self, problem: Problem) -> str:
+        line = line_of(self.lines, problem.location)
+        where = f"{self.file}:{line}" if line else str(self.file)
+        key = format_location(problem.location)
+        return f"{where}: {key}: {problem.message}" if key else f"{where}: {problem.message}"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A validated recipe: its spec plus what is needed to report errors found later."""
+
+    path: Path
+    name: str
+    spec: RecipeSpec
+    lines: dict[Location, int] = field(default_factory=dict)
+
+    @property
+    def video_anchor(self) -> Path:
+        """The directory relative video paths are resolved against."""
+        return REPO_ROOT if self.spec.videos.relative_to == "repo" else self.path.resolve().parent
+
+    def error(self, problems: list[Problem]) -> RecipeError:
+        """A :class:`RecipeError` for this recipe's file, with line numbers."""
+        return RecipeError(self.path, problems, self.lines)
+
+
+def format_location(location: Location) -> str:
+    """``("methods", 1, "preset")`` -> ``methods[1].preset``."""
+    text = ""
+    for part in location:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def line_of(lines: Mapping[Location, int], location: Location) -> int | None:
+    """The line of ``location`` or of its closest enclosing key that has one."""
+    for end in range(len(location), -1, -1):
+        if location[:end] in lines:
+            return lines[location[:end]]
+    return None
+
+
+class _RecipeLoader(yaml.SafeLoader):
+    """The safe loader, plus YAML 1.2 floats: PyYAML reads ``8e-5`` (no dot) as a string."""
+
+
+_RecipeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _node_lines(node: yaml.Node, location: Location = ()) -> dict[Location, int]:
+    """Map every key and list item under ``node`` to its 1-based line."""
+    lines: dict[Location, int] = {location: node.start_mark.line + 1}
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            child = (*location, str(key_node.value))
+            lines.update(_node_lines(value_node, child))
+            lines[child] = key_node.start_mark.line + 1
+    elif isinstance(node, yaml.SequenceNode):
+        for index, item in enumerate(node.value):
+            lines.update(_node_lines(item, (*location, index)))
+    return lines
+
+
+def parse_yaml(path: Path) -> tuple[Any, dict[Location, int]]:
+    """The YAML document (safe loader) and the line of every key in it."""
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise RecipeError(path, [Problem((), f"cannot read the recipe: {error.strerror or error}")]) from None
+    try:
+        data = yaml.load(text, Loader=_RecipeLoader)  # noqa: S506 - a SafeLoader subclass
+        node = yaml.compose(text, Loader=_RecipeLoader)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        lines = {(): mark.line + 1} if mark is not None else {}
+        problem = getattr(error, "problem", None) or str(error)
+        raise RecipeError(path, [Problem((), f"invalid YAML: {problem}")], lines) from None
+    return data, (_node_lines(node) if node is not None else {})
+
+
+def load_recipe(path: Path) -> Recipe:
+    """Read and validate a recipe file, raising :class:`RecipeError` with every problem found."""
+    path = Path(path)
+    data, lines = parse_yaml(path)
+    if not isinstance(data, dict):
+        raise RecipeError(path, [Problem((), "a recipe is a mapping of keys (name, methods, tasks, ...)")], lines)
+    try:
+        spec = RecipeSpec.model_validate(data)
+    except ValidationError as error:
+        raise RecipeError(path, [_problem_from_pydantic(issue) for issue in error.errors()], lines) from None
+    recipe = Recipe(path=path, name=spec.name or path.stem, spec=spec, lines=lines)
+    problems = semantic_problems(recipe)
+    if problems:
+        raise recipe.error(problems)
+    return recipe
+
+
+def _problem_from_pydantic(issue: Any) -> Problem:
+    location: Location = tuple(issue["loc"])
+    kind = issue["type"]
+    if kind == "extra_forbidden":
+        return Problem(location, _unknown_key(str(location[-1]), _known_keys(location[:-1])))
+    if kind == "missing":
+        return Problem(location, "is required")
+    if kind == "too_short":
+        return Problem(location, "must list at least one value (the grid would be empty)")
+    if kind == "literal_error":
+        choices = re.findall(r"'([^']*)'", issue["ctx"]["expected"])
+        return Problem(location, _unknown_value(issue["input"], choices))
+    return Problem(location, f"{issue['msg']} (got {issue['input']!r})")
+
+
+def _known_keys(parent: Location) -> list[str]:
+    if not parent:
+        return list(RecipeSpec.model_fields)
+    if len(parent) == 1 and parent[0] in _SECTIONS:
+        return list(_SECTIONS[str(parent[0])].model_fields)
+    if len(parent) == 2 and parent[0] == "methods":
+        return list(MethodEntry.model_fields)
+    return []
+
+
+def _unknown_key(key: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(key, known, n=3)
+    hint = f"did you mean {', '.join(close)}?" if close else f"valid keys: {', '.join(known)}"
+    return f"unknown key {key!r}; {hint}"
+
+
+def _unknown_value(value: Any, choices: list[str]) -> str:
+    close = difflib.get_close_matches(str(value), choices, n=3)
+    hint = f" Did you mean {', '.join(close)}?" if close else ""
+    return f"{value!r} is not one of {', '.join(choices)}.{hint}"
+
+
+def variant_preset(base: str, component: str) -> str | None:
+    """The preset that flips ``component`` of ``base``: ``minco-no-tvd``, ``dreamer-tvd``; None if none.
+
+    Variant presets are named after their base (see :data:`minco_cli.trainer.presets.PRESETS`):
+    ``<base>-no-<component>`` removes a component the base has, ``<base>-<component>`` adds one.
+    """
+    for name in (f"{base}-no-{component}", f"{base}-{component}"):
+        if name in PRESETS:
+            return name
+    return None
+
+
+def semantic_problems(recipe: Recipe) -> list[Problem]:
+    """Everything pydantic cannot see: names, presets, task ids, dotted keys and their clashes."""
+    spec = recipe.spec
+    problems = _name_problems(recipe)
+    problems += _method_problems(spec)
+    problems += _task_problems(spec)
+    problems += _override_key_problems(spec)
+    problems += _budget_problems(spec)
+    problems += _toggle_problems(spec)
+    problems += _clash_problems(spec)
+    return problems
+
+
+def _name_problems(recipe: Recipe) -> list[Problem]:
+    try:
+        safe_component(recipe.name, "recipe name")
+    except UnsafePathError as error:
+        return [Problem(("name",), str(error))]
+    return []
+
+
+def _method_problems(spec: RecipeSpec) -> list[Problem]:
+    problems = []
+    labels: dict[str, int] = {}
+    for index, method in enumerate(spec.methods):
+        if method.preset not in PRESETS:
+            problems.append(Problem(("methods", index, "preset"), _unknown_value(method.preset, list(PRESETS))))
+        try:
+            safe_component(method.label, "method name")
+        except UnsafePathError as error:
+            problems.append(Problem(("methods", index, "name"), str(error)))
+        if method.label in labels:
+            problems.append(
+                Problem(("methods", index), f"method {method.label!r} is listed twice; give one a `name:`")
+            )
+        labels.setdefault(method.label, index)
+    return problems
+
+
+def _task_problems(spec: RecipeSpec) -> list[Problem]:
+    problems = []
+    for index, task in enumerate(spec.tasks):
+        try:
+            parse_task_id(task)
+            safe_component(task_directory(task), "task id")
+        except (UnknownTaskError, UnsafePathError) as error:
+            problems.append(Problem(("tasks", index), str(error)))
+        if spec.tasks.index(task) != index:
+            problems.append(Problem(("tasks", index), f"task {task!r} is listed twice"))
+    for task in spec.task_overrides:
+        if task not in spec.tasks:
+            problems.append(Problem(("task_overrides", task), _unknown_value(task, spec.tasks) + " (not in tasks)"))
+    return problems
+
+
+def task_directory(task: str) -> str:
+    """The task id as a directory name: ``dmc_distracted:walker-walk`` -> ``dmc_distracted_walker-walk``."""
+    return task.replace(":", "_")
+
+
+def dotted_key_problem(key: str) -> str | None:
+    """Why ``key`` is not a settable config key (with the closest valid one), or None."""
+    if key in _RESERVED_KEYS:
+        return f"{key!r} is set by the recipe's `{_RESERVED_KEYS[key]}`, not by overrides"
+    try:
+        set_dotted(copy.deepcopy(_DEFAULT_TREE), key, None)
+    except ConfigError as error:
+        return str(error)
+    return None
+
+
+def _override_sources(spec: RecipeSpec) -> list[tuple[Location, Mapping[str, Any]]]:
+    sources: list[tuple[Location, Mapping[str, Any]]] = [(("overrides",), spec.overrides), (("axes",), spec.axes)]
+    sources += [(("task_overrides", task), values) for task, values in spec.task_overrides.items()]
+    sources += [(("methods", index, "overrides"), method.overrides) for index, method in enumerate(spec.methods)]
+    return sources
+
+
+def _override_key_problems(spec: RecipeSpec) -> list[Problem]:
+    problems = []
+    for location, values in _override_sources(spec):
+        for key in values:
+            message = dotted_key_problem(key)
+            if message:
+                problems.append(Problem((*location, key), message))
+    return problems
+
+
+def _budget_problems(spec: RecipeSpec) -> list[Problem]:
+    known = list(ScheduleConfig.model_fields)
+    return [Problem(("budget", key), _unknown_key(key, known)) for key in spec.budget if key not in known]
+
+
+def _toggle_problems(spec: RecipeSpec) -> list[Problem]:
+    problems = []
+    for index, component in enumerate(spec.toggles):
+        for method in spec.methods:
+            if method.preset in PRESETS and variant_preset(method.preset, component) is None:
+                problems.append(
+                    Problem(
+                        ("toggles", index),
+                        f"no preset flips {component!r} of method {method.preset!r} "
+                        f"(looked for {method.preset}-no-{component} and {method.preset}-{component})",
+                    )
+                )
+    return problems
+
+
+def global_settings(spec: RecipeSpec) -> list[tuple[str, Location, Any]]:
+    """(dotted key, where it was written, value) of every setting all jobs get: budget, overrides, videos."""
+    settings = [(f"schedule.{key}", ("budget", key), value) for key, value in spec.budget.items()]
+    settings += [(key, ("overrides", key), value) for key, value in spec.overrides.items()]
+    for key, attribute in zip(VIDEO_KEYS, ("train", "eval")):
+        value = getattr(spec.videos, attribute)
+        if value is not None:
+            settings.append((key, ("videos", attribute), value))
+    return settings
+
+
+def _clash_problems(spec: RecipeSpec) -> list[Problem]:
+    seen: dict[str, Location] = {}
+    problems = []
+    written = [(key, location) for key, location, _ in global_settings(spec)]
+    written += [(key, ("axes", key)) for key in spec.axes]
+    for key, location in written:
+        if key in seen:
+            problems.append(Problem(location, f"{key} is already set at {format_location(seen[key])}"))
+        seen.setdefault(key, location)
+    return problems

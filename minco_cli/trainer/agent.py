@@ -1,0 +1,139 @@
+"""The agent: world model + actor-critic, their optimisers, one gradient step, and acting."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .behavior import ActorCritic
+from .config import RunConfig
+from .diagnostics import encoder_gradient_cosine
+from .errors import NonFiniteLossError
+from .world_model import Batch, WorldModel, preprocess, weighted_total
+
+
+@dataclass
+class PolicyState:
+    """What the agent carries between environment steps of one episode."""
+
+    belief: torch.Tensor
+    state: torch.Tensor
+    action: torch.Tensor
+
+
+class Agent(nn.Module):
+    def __init__(self, config: RunConfig, action_dim: int, device: torch.device) -> None:
+        super().__init__()
+        self.config = config
+        self.action_dim = action_dim
+        self.device = device
+        self.world_model = WorldModel(config, action_dim)
+        self.behavior = ActorCritic(self.world_model.rssm.latent_size, config.network.hidden_size, action_dim, config.behavior)
+        self.to(device)
+        optim = config.optim
+        self.model_optimizer = torch.optim.Adam(self.world_model.model_parameters(), lr=optim.model_lr, eps=optim.adam_eps)
+        self.actor_optimizer = torch.optim.Adam(self.behavior.actor.parameters(), lr=optim.actor_lr, eps=optim.adam_eps)
+        self.value_optimizer = torch.optim.Adam(self.behavior.value.parameters(), lr=optim.value_lr, eps=optim.adam_eps)
+        log_beta = self.world_model.log_beta
+        self.dual_optimizer = torch.optim.Adam([log_beta], lr=config.kl.beta_lr) if log_beta is not None else None
+
+    def batch_to_device(self, arrays: dict[str, np.ndarray]) -> Batch:
+        return Batch(**{name: torch.as_tensor(value, device=self.device) for name, value in arrays.items()})
+
+    def train_step(self, batch: Batch, agent_step: int, diagnose: bool = False) -> dict[str, float]:
+        """One world-model update, then one actor and one value update; returns scalar metrics."""
+        config = self.config
+        output = self.world_model.losses(batch, agent_step)
+        total = weighted_total(output.losses, config.loss.scales)
+        metrics = _scalars({**{f"loss/{name}": value for name, value in output.losses.items()}, "loss/model": total, "kl_divergence": output.kl_value})
+        metrics["kl_weight"] = output.kl_weight
+        _check_finite(metrics, agent_step)
+        if diagnose:
+            cosine = self.gradient_cosine(output.losses)
+            if cosine is not None:
+                metrics["grad_cosine"] = cosine
+        self._optimise(self.model_optimizer, total, self.world_model.model_parameters())
+        if output.dual_loss is not None:
+            assert self.dual_optimizer is not None
+            self.dual_optimizer.zero_grad(set_to_none=True)
+            output.dual_loss.backward()
+            self.dual_optimizer.step()
+
+        rollout = output.rollout
+        start_belief = rollout.belief.detach().flatten(0, 1)
+        start_state = rollout.state.detach().flatten(0, 1)
+        imagination = self.behavior.actor_loss(
+            self.world_model.rssm, self.world_model.reward_head, self.world_model.model_parameters(), start_belief, start_state
+        )
+        self._optimise(self.actor_optimizer, imagination.actor_loss, list(self.behavior.actor.parameters()))
+        value_loss = self.behavior.value_loss(imagination.latent, imagination.returns)
+        self._optimise(self.value_optimizer, value_loss, list(self.behavior.value.parameters()))
+        behaviour_metrics = _scalars(
+            {
+                "loss/actor": imagination.actor_loss,
+                "loss/value": value_loss,
+                "action_entropy": imagination.action_entropy,
+                "imagined_return": imagination.returns.mean(),
+            }
+        )
+        _check_finite(behaviour_metrics, agent_step)
+        return {**metrics, **behaviour_metrics}
+
+    def _optimise(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor, parameters: list[nn.Parameter]) -> None:
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(parameters, self.config.optim.grad_clip)
+        optimizer.step()
+
+    def gradient_cosine(self, terms: dict[str, torch.Tensor]) -> float | None:
+        """cos(grad KL, grad representation) on the encoder (Fig. 5); None without a representation term."""
+        representation = self.config.loss.representation
+        if representation not in terms:
+            return None
+        return encoder_gradient_cosine(terms["kl"], terms[representation], list(self.world_model.encoder.parameters()))
+
+    def initial_policy_state(self) -> PolicyState:
+        belief, state = self.world_model.rssm.initial(1, self.device)
+        return PolicyState(belief, state, torch.zeros(1, self.action_dim, device=self.device))
+
+    @torch.no_grad()
+    def act(self, frame: np.ndarray, policy_state: PolicyState, explore: bool) -> tuple[np.ndarray, PolicyState]:
+        """Filter one frame into the latent and pick an action: a sample when exploring, else the mode."""
+        rssm = self.world_model.rssm
+        embedding = self.world_model.encoder(preprocess(torch.as_tensor(frame, device=self.device)[None]))
+        belief, _ = rssm.transition(policy_state.belief, policy_state.state, policy_state.action)
+        state = rssm.posterior(belief, embedding).sample()
+        latent = torch.cat([state, belief], -1)
+        actor = self.behavior.actor
+        action = actor.sample(latent) if explore else actor.mode(latent)
+        return action[0].cpu().numpy(), PolicyState(belief, state, action)
+
+    def optimizer_state(self) -> dict[str, Any]:
+        optimizers = {"model": self.model_optimizer, "actor": self.actor_optimizer, "value": self.value_optimizer}
+        if self.dual_optimizer is not None:
+            optimizers["dual"] = self.dual_optimizer
+        return {name: optimizer.state_dict() for name, optimizer in optimizers.items()}
+
+    def load_optimizer_state(self, state: dict[str, Any]) -> None:
+        self.model_optimizer.load_state_dict(state["model"])
+        self.actor_optimizer.load_state_dict(state["actor"])
+        self.value_optimizer.load_state_dict(state["value"])
+        if self.dual_optimizer is not None:
+            self.dual_optimizer.load_state_dict(state["dual"])
+
+
+def _scalars(tensors: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Scalar tensors as floats with one device-to-host transfer."""
+    values = torch.stack([value.detach().float() for value in tensors.values()]).tolist()
+    return dict(zip(tensors, values))
+
+
+def _check_finite(metrics: dict[str, float], agent_step: int) -> None:
+    for name, value in metrics.items():
+        if not math.isfinite(value):
+            raise NonFiniteLossError(f"{name} is {value} at agent step {agent_step}; the run stopped before applying it")

@@ -1,0 +1,73 @@
+"""Behaviour learning in imagination (Dreamer, Section IV-E): actor and value on latent rollouts."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from . import losses as L
+from .config import BehaviorConfig
+from .networks import Actor, ScalarHead
+from .rssm import RSSM
+
+
+@contextmanager
+def frozen(parameters: Sequence[nn.Parameter]) -> Iterator[None]:
+    """Parameters take no gradient inside the block; gradients still flow *through* them."""
+    previous = [p.requires_grad for p in parameters]
+    for parameter in parameters:
+        parameter.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for parameter, flag in zip(parameters, previous):
+            parameter.requires_grad_(flag)
+
+
+@dataclass
+class Imagination:
+    actor_loss: torch.Tensor
+    returns: torch.Tensor
+    latent: torch.Tensor  # (H - 1, N, latent): the imagined states
+    action_entropy: torch.Tensor
+
+
+class ActorCritic(nn.Module):
+    def __init__(self, latent_size: int, hidden_size: int, action_dim: int, config: BehaviorConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.actor = Actor(
+            latent_size,
+            hidden_size,
+            action_dim,
+            mean_scale=config.actor_mean_scale,
+            min_std=config.actor_min_std,
+            init_std=config.actor_init_std,
+            samples=config.action_samples,
+        )
+        self.value = ScalarHead(latent_size, hidden_size)
+
+    def actor_loss(self, rssm: RSSM, reward_head: nn.Module, world_model_parameters: Sequence[nn.Parameter], belief: torch.Tensor, state: torch.Tensor) -> Imagination:
+        """Imagine from detached start latents with the world model frozen, and score the actor.
+
+        As the authors count it, ``horizon`` H includes the start state: H - 1 steps are imagined
+        and the start itself is not scored.
+        """
+        config = self.config
+        with frozen(world_model_parameters):
+            rollout = rssm.imagine(belief.detach(), state.detach(), self.actor, config.horizon - 1)
+            latent = rollout.latent
+            with frozen(list(self.value.parameters())):
+                rewards = reward_head(latent)
+                values = self.value(latent)
+        returns = L.lambda_returns(rewards[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
+        entropy = self.actor.entropy(latent)
+        return Imagination(L.actor_loss(returns, entropy, config.action_entropy_scale), returns, latent, entropy.mean().detach())
+
+    def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
+        """Regress v(s_t) on the lambda-returns of the imagined states that have one."""
+        return L.value_loss(self.value(latent[:-1].detach()), returns)

@@ -1,0 +1,307 @@
+"""The resolved run config: every setting of the one trainer, validated.
+
+A run is fully described by a :class:`RunConfig`. Methods (MInCo, Dreamer, RePo and the paper's
+variants) are not code paths but presets of these settings (see :mod:`minco_cli.trainer.presets`).
+Defaults are the paper's values (Appendix C) or, where the paper is silent, those of the authors'
+code; every place where this project deviates from the authors is a named setting.
+
+Step counters: budgets and intervals are in *environment* steps (the paper's "1M steps");
+the time-varying KL weight is driven by the *agent* step counter, as in the authors' code
+(see :func:`minco_cli.trainer.losses.tvd_kl_weight`).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from minco_cli.envs.base import EnvSettings
+
+
+class ConfigError(ValueError):
+    """A config that cannot be run; the message names the setting."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class NetworkConfig(_Section):
+    """Sizes from Appendix C (Dreamer's architecture)."""
+
+    embedding_size: int = Field(1024, description="encoder output; 1024 for 64x64 inputs")
+    belief_size: int = Field(200, description="GRU deterministic state")
+    state_size: int = Field(30, description="Gaussian stochastic state")
+    hidden_size: int = Field(200, description="MLP width of RSSM, reward, actor and value heads")
+    min_std: float = Field(0.1, description="std floor of prior and posterior")
+    predictor_hidden: int = Field(256, description="SimSiam predictor hidden width (authors: 256)")
+    inverse_hidden: int = Field(512, description="inverse dynamics MLP width")
+
+
+class AugmentationConfig(_Section):
+    """Random-shift views of each sampled sequence (Section IV-B)."""
+
+    views: Literal[1, 2] = Field(2, description="1: no augmentation; 2: two random-shift views")
+    max_shift: float = Field(
+        0.05, description="largest shift, as a fraction of half the image (authors: 0.05, ~1.6 px)"
+    )
+    shift_per: Literal["sequence", "timestep"] = Field(
+        "sequence",
+        description="sequence: one shift per sequence, same at every step (the paper); "
+        "timestep: one shift per time step shared by all sequences (what the authors' code does)",
+    )
+
+
+class KLConfig(_Section):
+    """The weight beta of the KL term and KL balancing."""
+
+    schedule: Literal["tvd", "constant", "dual"] = Field(
+        "tvd", description="tvd: beta = min(10^(a t - b), c) (Eq. 13); constant: beta = weight; "
+        "dual: RePo's Lagrangian beta driven toward target_kl"
+    )
+    a: float = Field(8e-6, description="Eq. 13 slope (per agent step)")
+    b: float = Field(5.0, description="Eq. 13 offset: beta(0) = 10^-b")
+    c: float = Field(0.007, description="Eq. 13 ceiling")
+    weight: float = Field(1.0, description="beta for schedule=constant")
+    free_nats: float = Field(0.0, description="KL below this many nats is not penalised (Dreamer: 3)")
+    balance_ratio: float | None = Field(
+        5.0, description="r in alpha = r/(r+1): prior trained with alpha, posterior with 1-alpha "
+        "(Appendix C, r=5 as RePo); null: plain unbalanced KL (Dreamer)"
+    )
+    target_kl: float = Field(3.0, description="dual: KL target (RePo)")
+    beta_lr: float = Field(1e-4, description="dual: Adam lr of log beta")
+    init_beta: float = Field(1e-5, description="dual: initial beta")
+
+
+class LossConfig(_Section):
+    """Which terms the world-model objective has, and their scales."""
+
+    representation: Literal["simsiam", "reconstruction", "none"] = "simsiam"
+    inverse_dynamics: Literal["cross", "off"] = "cross"
+    inverse_likelihood: Literal["gaussian", "squared"] = Field(
+        "gaussian", description="gaussian: NLL of a learned-std Gaussian (authors' code); "
+        "squared: the squared error written in the paper (Eq. 15)"
+    )
+    rssm_views: Literal["both", "first"] = Field(
+        "both", description="with two views: both: filter both views through the RSSM and average "
+        "their KL terms (authors' code); first: only view 1"
+    )
+    probe_decoder: bool = Field(
+        True, description="train a decoder on detached latents, for visualisation only (Fig. 7-8)"
+    )
+    scales: dict[str, float] = Field(
+        default_factory=lambda: {
+            "reward": 1.0,
+            "kl": 1.0,
+            "simsiam": 1.0,
+            "reconstruction": 1.0,
+            "inverse_dynamics": 1.0,
+            "probe": 1.0,
+        },
+        description="weight of each world-model loss term; every active term must have one",
+    )
+
+
+class BehaviorConfig(_Section):
+    """Dreamer's actor-critic in imagination."""
+
+    horizon: int = Field(
+        15, description="imagination horizon as the authors count it: start state + 14 imagined steps"
+    )
+    gamma: float = 0.99
+    lambda_: float = Field(0.95, alias="lambda")
+    action_entropy_scale: float = 3e-4
+    actor_mean_scale: float = 5.0
+    actor_min_std: float = 0.1
+    actor_init_std: float = 0.0
+    action_samples: int = Field(
+        100, description="samples used for the tanh-Gaussian's entropy and mode (authors: 100)"
+    )
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class OptimConfig(_Section):
+    model_lr: float = 3e-4
+    actor_lr: float = 8e-5
+    value_lr: float = 8e-5
+    grad_clip: float = 100.0
+    adam_eps: float = 1e-8
+
+
+class ScheduleConfig(_Section):
+    """Budget and cadence, in environment steps (action repeat included)."""
+
+    total_env_steps: int = Field(1_000_000, description="policy-phase budget, prefill not counted")
+    prefill_env_steps: int = Field(10_000, description="random-action steps before training (authors: 5000 agent steps)")
+    train_every_env_steps: int = 1000
+    train_steps: int = Field(100, description="gradient steps per training round")
+    batch_size: int = 50
+    sequence_length: int = 50
+    eval_every_env_steps: int = 10_000
+    eval_episodes: int = Field(1, description="episodes per evaluation (authors: 1)")
+    checkpoint_every_env_steps: int = 50_000
+
+
+class ReplayConfig(_Section):
+    capacity: int | None = Field(None, description="frames kept; null: the whole run, nothing evicted")
+    storage: Literal["memmap", "memory"] = Field(
+        "memmap", description="memmap: file-backed arrays in the run directory; memory: RAM, saved whole at checkpoints"
+    )
+
+
+class DiagnosticsConfig(_Section):
+    grad_cosine_every: int = Field(
+        0, description="every K gradient steps, log cos(grad KL, grad representation) on the encoder (Fig. 5); 0: off"
+    )
+
+
+class RunConfig(_Section):
+    """Everything one training run needs, and nothing else."""
+
+    method: str = "minco"
+    seed: int = 0
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    threads: int | None = Field(None, description="torch CPU threads; null: torch's default")
+    env: EnvSettings = EnvSettings()
+    network: NetworkConfig = NetworkConfig()
+    augmentation: AugmentationConfig = AugmentationConfig()
+    kl: KLConfig = KLConfig()
+    loss: LossConfig = LossConfig()
+    behavior: BehaviorConfig = BehaviorConfig()
+    optim: OptimConfig = OptimConfig()
+    schedule: ScheduleConfig = ScheduleConfig()
+    replay: ReplayConfig = ReplayConfig()
+    diagnostics: DiagnosticsConfig = DiagnosticsConfig()
+
+    @model_validator(mode="after")
+    def _check_consistent(self) -> RunConfig:
+        for problem in consistency_problems(self):
+            raise ValueError(problem)
+        return self
+
+    def active_losses(self) -> list[str]:
+        """Names of the world-model loss terms this config trains."""
+        return active_losses(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict, the form written to ``config.json``."""
+        return self.model_dump(mode="json", by_alias=True)
+
+
+def active_losses(config: RunConfig) -> list[str]:
+    """Names of the world-model loss terms a config trains, in a fixed order."""
+    loss = config.loss
+    names = ["reward", "kl"]
+    if loss.representation != "none":
+        names.append(loss.representation)
+    if loss.inverse_dynamics == "cross":
+        names.append("inverse_dynamics")
+    if loss.probe_decoder and loss.representation != "reconstruction":
+        names.append("probe")
+    return names
+
+
+def consistency_problems(config: RunConfig) -> list[str]:
+    """Contradictory settings, each as a message naming the settings involved."""
+    problems = []
+    views = config.augmentation.views
+    if config.loss.representation == "simsiam" and views != 2:
+        problems.append("loss.representation=simsiam needs augmentation.views=2 (two random-shift views)")
+    if config.loss.inverse_dynamics == "cross" and views != 2:
+        problems.append("loss.inverse_dynamics=cross needs augmentation.views=2 (it pairs the two views)")
+    missing = [name for name in active_losses(config) if name not in config.loss.scales]
+    if missing:
+        problems.append(f"loss.scales has no scale for active loss term(s) {missing}")
+    unknown = sorted(set(config.loss.scales) - set(_LOSS_NAMES))
+    if unknown:
+        problems.append(f"loss.scales has unknown term(s) {unknown}; known: {list(_LOSS_NAMES)}")
+    schedule = config.schedule
+    if schedule.sequence_length < 3:
+        problems.append("schedule.sequence_length must be >= 3")
+    min_episode = config.env.time_limit // config.env.action_repeat + 1
+    if schedule.sequence_length > min_episode:
+        problems.append(
+            f"schedule.sequence_length={schedule.sequence_length} is longer than an episode "
+            f"({min_episode} frames = env.time_limit / env.action_repeat + 1); sequences never cross episodes"
+        )
+    if schedule.prefill_env_steps < config.env.action_repeat:
+        problems.append("schedule.prefill_env_steps must be >= env.action_repeat: training samples need a stored episode")
+    for key in ("train_every_env_steps", "eval_every_env_steps", "checkpoint_every_env_steps"):
+        if getattr(schedule, key) % config.env.action_repeat:
+            problems.append(f"schedule.{key} must be a multiple of env.action_repeat={config.env.action_repeat}")
+    capacity = config.replay.capacity
+    if capacity is not None and config.replay.storage == "memmap" and capacity < total_frames(config):
+        problems.append(
+            "replay.storage=memmap keeps resumes exact only without eviction: set replay.capacity "
+            f">= {total_frames(config)} (or null), or use replay.storage=memory"
+        )
+    if config.behavior.horizon < 2:
+        problems.append("behavior.horizon must be >= 2")
+    return problems
+
+
+_LOSS_NAMES = ("reward", "kl", "simsiam", "reconstruction", "inverse_dynamics", "probe")
+
+
+def total_frames(config: RunConfig) -> int:
+    """Upper bound on frames a run stores: every agent step plus one final frame per episode."""
+    repeat = config.env.action_repeat
+    agent_steps = (config.schedule.total_env_steps + config.schedule.prefill_env_steps) // repeat
+    episode_steps = max(1, config.env.time_limit // repeat)
+    # the prefill completes whole episodes, so allow one extra episode
+    return agent_steps + episode_steps + agent_steps // episode_steps + 2
+
+
+def set_dotted(tree: dict[str, Any], dotted_key: str, value: Any) -> None:
+    """Set ``tree['a']['b'] = value`` for ``dotted_key='a.b'``, naming the key on a bad path."""
+    parts = dotted_key.split(".")
+    node = tree
+    for depth, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if not isinstance(child, dict):
+            raise ConfigError(_unknown_key_message(".".join(parts[: depth + 1]), node))
+        node = child
+    leaf = parts[-1]
+    if leaf not in node and not (len(parts) >= 2 and parts[-2] in _FREE_FORM_DICTS):
+        raise ConfigError(_unknown_key_message(dotted_key, node))
+    node[leaf] = value
+
+
+# dict-valued settings whose keys are free-form (anything may be added)
+_FREE_FORM_DICTS = {"options", "scales"}
+
+
+def _unknown_key_message(dotted_key: str, siblings: Mapping[str, Any]) -> str:
+    leaf = dotted_key.rsplit(".", 1)[-1]
+    close = difflib.get_close_matches(leaf, list(siblings), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else f"; valid keys: {', '.join(siblings)}"
+    return f"unknown setting {dotted_key!r}{hint}"
+
+
+def config_from_dict(tree: Mapping[str, Any]) -> RunConfig:
+    """Validate a nested dict into a :class:`RunConfig`, raising :class:`ConfigError` naming the setting."""
+    try:
+        return RunConfig.model_validate(dict(tree))
+    except ValidationError as error:
+        raise ConfigError(_format_validation_error(error, tree)) from None
+
+
+def _format_validation_error(error: ValidationError, tree: Mapping[str, Any]) -> str:
+    lines = []
+    for issue in error.errors():
+        location = ".".join(str(part) for part in issue["loc"])
+        message = issue["msg"]
+        if issue["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
+            parent: Any = RunConfig().to_dict()
+            for part in issue["loc"][:-1]:
+                parent = parent.get(str(part), {}) if isinstance(parent, dict) else {}
+            lines.append(_unknown_key_message(location, parent if isinstance(parent, dict) else {}))
+        elif location:
+            lines.append(f"{location}: {message}")
+        else:
+            lines.append(message.removeprefix("Value error, "))
+    return "; ".join(lines)

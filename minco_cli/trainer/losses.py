@@ -1,0 +1,142 @@
+"""Every loss of the trainer as a small pure function.
+
+Equation numbers refer to the paper (``shared/paper/minco_paper.tex``). Losses are minimised, so
+the paper's objectives J (maximised) appear with their sign flipped. Tensors are time-major.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch.nn import functional as F
+
+from .rssm import Gaussian
+
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def unit_gaussian_nll(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Elementwise -ln N(target; prediction, 1)."""
+    return 0.5 * (target - prediction) ** 2 + _HALF_LOG_2PI
+
+
+def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """-J_O (Eq. 4): unit-variance Gaussian NLL summed over pixels, averaged over (T, B).
+
+    Also the probe decoder's loss, on detached latents.
+    """
+    return unit_gaussian_nll(prediction, target).sum((-3, -2, -1)).mean()
+
+
+def reward_loss(prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """-J_R (Eq. 4): unit-variance Gaussian NLL of rewards; ``mask`` zeroes invalid transitions."""
+    return (unit_gaussian_nll(prediction, target) * mask).mean()
+
+
+def gaussian_kl(posterior: Gaussian, prior: Gaussian) -> torch.Tensor:
+    """KL(posterior || prior) of diagonal Gaussians, summed over the state dimension."""
+    variance_ratio = (posterior.std / prior.std) ** 2
+    mean_term = ((posterior.mean - prior.mean) / prior.std) ** 2
+    return 0.5 * (variance_ratio + mean_term - 1.0 - variance_ratio.log()).sum(-1)
+
+
+def balanced_kl(posterior: Gaussian, prior: Gaussian, balance_ratio: float | None, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The KL of Eq. 5 / Eq. 12 before its weight beta, with KL balancing; returns (loss, KL value).
+
+    ``balance_ratio`` r gives alpha = r / (r + 1) (Appendix C): the prior is trained by
+    alpha * KL(sg(posterior) || prior) and the posterior by (1 - alpha) * KL(posterior || sg(prior)).
+    ``None`` is the plain KL, whose gradient reaches both sides with weight 1 (Dreamer).
+    ``free_nats`` clips each step's KL from below, so KL under it gives no gradient (Dreamer: 3).
+    """
+    value = gaussian_kl(posterior, prior)
+    if balance_ratio is None:
+        loss = torch.clamp(value, min=free_nats).mean()
+    else:
+        alpha = balance_ratio / (balance_ratio + 1.0)
+        prior_side = torch.clamp(gaussian_kl(posterior.detach(), prior), min=free_nats).mean()
+        posterior_side = torch.clamp(gaussian_kl(posterior, prior.detach()), min=free_nats).mean()
+        loss = alpha * prior_side + (1.0 - alpha) * posterior_side
+    return loss, value.mean().detach()
+
+
+def tvd_kl_weight(agent_step: int, a: float, b: float, c: float) -> float:
+    """Time-varying KL weight beta = min(10^(a t - b), c) (Eq. 13).
+
+    ``t`` is the authors' step counter: agent steps (one per action, i.e. environment steps /
+    action repeat 2) of the policy phase, not counting the random prefill. Table II's ``a`` values
+    assume this counter; counting environment steps would need ``a / 2``.
+    """
+    return min(10.0 ** (a * agent_step - b), c)
+
+
+def dual_kl_losses(kl_loss: torch.Tensor, log_beta: torch.Tensor, target_kl: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """RePo's constrained KL as a Lagrangian: (model loss, dual loss).
+
+    The model minimises beta * (KL - target) with beta fixed; beta = exp(log_beta) is raised by
+    gradient descent on -log_beta * (KL - target) while the KL exceeds its target and lowered
+    otherwise.
+    """
+    violation = kl_loss - target_kl
+    model_loss = log_beta.exp().detach() * violation
+    dual_loss = -log_beta * violation.detach()
+    return model_loss, dual_loss
+
+
+def negative_cosine(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """-D(p, z) (Eq. 10): negative cosine similarity along the last axis, averaged."""
+    return -F.cosine_similarity(prediction, target, dim=-1).mean()
+
+
+def simsiam_loss(
+    prediction_1: torch.Tensor,
+    prediction_2: torch.Tensor,
+    embedding_1: torch.Tensor,
+    embedding_2: torch.Tensor,
+) -> torch.Tensor:
+    """-J_SimSiam (Eq. 11): symmetric negative cosine with stop-gradient on the target embeddings.
+
+    ``prediction_i`` is the predictor applied to view i's embedding; view i's embedding is the
+    target of the other view's prediction, and receives no gradient from that term.
+    """
+    return 0.5 * negative_cosine(prediction_1, embedding_2.detach()) + 0.5 * negative_cosine(prediction_2, embedding_1.detach())
+
+
+def inverse_dynamics_nll(mean: torch.Tensor, std: torch.Tensor, action: torch.Tensor, mask: torch.Tensor, likelihood: str) -> torch.Tensor:
+    """One direction of the cross inverse dynamics loss, averaged over unmasked transitions.
+
+    ``likelihood="squared"``: 1/2 sum_i (a_hat_i - a_i)^2, as written in Eq. 15;
+    ``likelihood="gaussian"``: -ln N(a; mean, std) with a learned std, as the authors' code trains it.
+    """
+    if likelihood == "squared":
+        per_transition = 0.5 * ((mean - action) ** 2).sum(-1)
+    elif likelihood == "gaussian":
+        per_transition = (0.5 * ((action - mean) / std) ** 2 + std.log() + _HALF_LOG_2PI).sum(-1)
+    else:
+        raise ValueError(f"loss.inverse_likelihood must be 'gaussian' or 'squared', got {likelihood!r}")
+    return (per_transition * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def lambda_returns(rewards: torch.Tensor, values: torch.Tensor, bootstrap: torch.Tensor, gamma: float, lambda_: float) -> torch.Tensor:
+    """TD(lambda) returns over an imagined trajectory (Dreamer, Eq. 6 of Hafner et al. 2020).
+
+    R_t = r_t + gamma * ((1 - lambda) * v_t+1 + lambda * R_t+1), with R_H = ``bootstrap``.
+    ``rewards`` and ``values`` are (H, N) for steps 0..H-1; ``values[t]`` is v(s_t).
+    """
+    next_values = torch.cat([values[1:], bootstrap[None]], 0)
+    returns = []
+    last = bootstrap
+    for step in reversed(range(rewards.shape[0])):
+        last = rewards[step] + gamma * ((1.0 - lambda_) * next_values[step] + lambda_ * last)
+        returns.append(last)
+    return torch.stack(returns[::-1])
+
+
+def actor_loss(returns: torch.Tensor, entropy: torch.Tensor, entropy_scale: float) -> torch.Tensor:
+    """Dreamer's actor objective: maximise imagined lambda-returns plus an entropy bonus."""
+    return -returns.mean() - entropy_scale * entropy.mean()
+
+
+def value_loss(prediction: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
+    """Value regression on detached lambda-returns (unit-variance Gaussian NLL)."""
+    return unit_gaussian_nll(prediction, returns.detach()).mean()

@@ -1,0 +1,169 @@
+"""Neural network parts, with the sizes of Appendix C (Dreamer's architecture).
+
+All modules take and return time-major tensors flattened by the caller where needed; none of them
+computes a loss (see :mod:`minco_cli.trainer.losses`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.distributions import Independent, Normal, TanhTransform, TransformedDistribution
+from torch.nn import functional as F
+
+_CONV_CHANNELS = (32, 64, 128, 256)
+
+
+class Encoder(nn.Module):
+    """4 conv layers (32/64/128/256 channels, kernel 4, stride 2, ReLU): 64x64x3 -> 1024-d.
+
+    A linear layer maps the 1024 conv features to ``embedding_size`` only when it differs
+    (as in the authors' code), so the paper's setting has no extra layer.
+    """
+
+    def __init__(self, embedding_size: int = 1024, image_size: int = 64) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        in_channels = 3
+        for channels in _CONV_CHANNELS:
+            layers += [nn.Conv2d(in_channels, channels, kernel_size=4, stride=2), nn.ReLU()]
+            in_channels = channels
+        self.convs = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            conv_features = self.convs(torch.zeros(1, 3, image_size, image_size)).shape[-1]
+        self.project = nn.Identity() if conv_features == embedding_size else nn.Linear(conv_features, embedding_size)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """images (..., 3, H, W) in [-1, 1] -> embeddings (..., embedding_size)."""
+        batch_shape = images.shape[:-3]
+        features = self.convs(images.reshape(-1, *images.shape[-3:]))
+        return self.project(features).reshape(*batch_shape, -1)
+
+
+class Decoder(nn.Module):
+    """Dreamer's transposed-conv decoder: latent (belief, state) -> mean image (3, 64, 64).
+
+    Used as the reconstruction model (Dreamer) and as the probe decoder (trained on detached
+    latents for visualisation only).
+    """
+
+    def __init__(self, latent_size: int, embedding_size: int = 1024) -> None:
+        super().__init__()
+        self.embedding_size = embedding_size
+        self.project = nn.Linear(latent_size, embedding_size)
+        self.deconvs = nn.Sequential(
+            nn.ConvTranspose2d(embedding_size, 128, kernel_size=5, stride=2),
+            nn.ReLU(),
+            nn.ConvTranspose2d(128, 64, kernel_size=5, stride=2),
+            nn.ReLU(),
+            nn.ConvTranspose2d(64, 32, kernel_size=6, stride=2),
+            nn.ReLU(),
+            nn.ConvTranspose2d(32, 3, kernel_size=6, stride=2),
+        )
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        batch_shape = latent.shape[:-1]
+        # no nonlinearity between the projection and the first deconvolution (Dreamer)
+        hidden = self.project(latent.reshape(-1, latent.shape[-1])).reshape(-1, self.embedding_size, 1, 1)
+        return self.deconvs(hidden).reshape(*batch_shape, 3, 64, 64)
+
+
+def mlp(in_size: int, hidden_size: int, out_size: int, hidden_layers: int, activation: type[nn.Module] = nn.ELU) -> nn.Sequential:
+    """``hidden_layers`` hidden layers of ``hidden_size`` with ``activation``, then a linear output."""
+    layers: list[nn.Module] = []
+    size = in_size
+    for _ in range(hidden_layers):
+        layers += [nn.Linear(size, hidden_size), activation()]
+        size = hidden_size
+    layers.append(nn.Linear(size, out_size))
+    return nn.Sequential(*layers)
+
+
+class ScalarHead(nn.Module):
+    """Reward or value model: 3 hidden layers of 200 ELU units on (stochastic state, belief)."""
+
+    def __init__(self, latent_size: int, hidden_size: int) -> None:
+        super().__init__()
+        self.net = mlp(latent_size, hidden_size, 1, hidden_layers=3)
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        return self.net(latent).squeeze(-1)
+
+
+class SimSiamPredictor(nn.Module):
+    """SimSiam's predictor: embedding -> hidden (ReLU, no bias, no normalisation) -> embedding."""
+
+    def __init__(self, embedding_size: int, hidden_size: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(embedding_size, hidden_size, bias=False),
+            nn.ReLU(),
+            nn.Linear(hidden_size, embedding_size),
+        )
+
+    def forward(self, embedding: torch.Tensor) -> torch.Tensor:
+        return self.net(embedding)
+
+
+class InverseDynamics(nn.Module):
+    """3-layer MLP (512 units, ELU): (embedding_t, embedding_t+1) -> Gaussian over a_t."""
+
+    def __init__(self, embedding_size: int, action_dim: int, hidden_size: int, min_std: float = 0.1) -> None:
+        super().__init__()
+        self.net = mlp(2 * embedding_size, hidden_size, 2 * action_dim, hidden_layers=2)
+        self.min_std = min_std
+
+    def forward(self, embedding: torch.Tensor, next_embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, raw_std = self.net(torch.cat([embedding, next_embedding], -1)).chunk(2, -1)
+        return mean, F.softplus(raw_std) + self.min_std
+
+
+class Actor(nn.Module):
+    """Tanh-squashed Gaussian policy: 4 hidden layers of 200 ELU units (the authors' actor)."""
+
+    def __init__(
+        self,
+        latent_size: int,
+        hidden_size: int,
+        action_dim: int,
+        mean_scale: float = 5.0,
+        min_std: float = 0.1,
+        init_std: float = 0.0,
+        samples: int = 100,
+    ) -> None:
+        super().__init__()
+        self.net = mlp(latent_size, hidden_size, 2 * action_dim, hidden_layers=4)
+        self.mean_scale = mean_scale
+        self.min_std = min_std
+        self.init_std = init_std
+        self.samples = samples
+
+    def distribution(self, latent: torch.Tensor) -> Independent:
+        mean, raw_std = self.net(latent).chunk(2, -1)
+        mean = self.mean_scale * torch.tanh(mean / self.mean_scale)
+        std = F.softplus(raw_std + self.init_std) + self.min_std
+        return Independent(TransformedDistribution(Normal(mean, std), TanhTransform(cache_size=1)), 1)
+
+    def sample(self, latent: torch.Tensor) -> torch.Tensor:
+        """A reparameterised action sample (gradients flow to the actor and the latent)."""
+        return self.distribution(latent).rsample()
+
+    def mode(self, latent: torch.Tensor) -> torch.Tensor:
+        """The most likely of ``samples`` sampled actions (the tanh-Gaussian has no closed-form mode)."""
+        distribution = self.distribution(latent)
+        candidates = distribution.rsample((self.samples,))
+        best = distribution.log_prob(candidates).argmax(0)
+        return candidates.gather(0, best[None, ..., None].expand(1, *candidates.shape[1:])).squeeze(0)
+
+    def entropy(self, latent: torch.Tensor) -> torch.Tensor:
+        """Monte-Carlo entropy estimate per latent, from ``samples`` samples."""
+        distribution = self.distribution(latent)
+        candidates = distribution.rsample((self.samples,))
+        return -distribution.log_prob(candidates).mean(0)
+
+
+def init_log_beta(init_beta: float) -> nn.Parameter:
+    """The dual variable of RePo's constrained KL, stored as log beta."""
+    return nn.Parameter(torch.tensor(math.log(init_beta)))

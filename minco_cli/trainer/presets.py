@@ -1,0 +1,125 @@
+"""Methods as data: each method of the paper is a set of overrides of the one trainer's config.
+
+``resolve_config(method, task, seed, overrides)`` is the single way a run config is made:
+defaults -> the method's preset -> Table II's (a, b, c) for the task -> the caller's overrides.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+from collections.abc import Mapping
+from typing import Any
+
+from minco_cli.envs.registry import UnknownTaskError, parse_task_id
+
+from .config import ConfigError, RunConfig, config_from_dict, set_dotted
+
+_MINCO: dict[str, Any] = {
+    "augmentation.views": 2,
+    "loss.representation": "simsiam",
+    "loss.inverse_dynamics": "cross",
+    "loss.probe_decoder": True,
+    "kl.schedule": "tvd",
+    "kl.free_nats": 0.0,
+    "kl.balance_ratio": 5.0,
+}
+_DREAMER: dict[str, Any] = {
+    "augmentation.views": 1,
+    "loss.representation": "reconstruction",
+    "loss.inverse_dynamics": "off",
+    "loss.probe_decoder": False,
+    "kl.schedule": "constant",
+    "kl.weight": 1.0,
+    "kl.free_nats": 3.0,
+    "kl.balance_ratio": None,
+}
+_REPO: dict[str, Any] = {
+    "augmentation.views": 1,
+    "loss.representation": "none",
+    "loss.inverse_dynamics": "off",
+    "loss.probe_decoder": True,
+    "kl.schedule": "dual",
+    "kl.free_nats": 0.0,
+    "kl.balance_ratio": 5.0,
+}
+
+# name -> (description, dotted overrides). Variants name their base first so the ablation
+# command can derive them; "<task c>" means the task's Table II c.
+PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
+    "minco": ("MInCo: SimSiam + time-varying KL + cross inverse dynamics", _MINCO),
+    "dreamer": ("Dreamer (v1, as in RePo's PyTorch code): reconstruction + constant KL, free nats 3", _DREAMER),
+    "repo": ("RePo: no visual loss + dual (Lagrangian) KL toward a target", _REPO),
+    "minco-no-inv": ("MInCo w/o INV (Fig. 9)", {**_MINCO, "loss.inverse_dynamics": "off"}),
+    "minco-no-simsiam": (
+        "MInCo w/o SimSiam (Fig. 9): two views kept for cross inverse dynamics",
+        {**_MINCO, "loss.representation": "none"},
+    ),
+    "minco-no-tvd": (
+        "MInCo w/o TVD (Fig. 9): constant beta, by default the task's Table II c",
+        {**_MINCO, "kl.schedule": "constant", "kl.weight": "<task c>"},
+    ),
+    "repo-simsiam": ("RePo + SimSiam (Fig. 11a)", {**_REPO, "augmentation.views": 2, "loss.representation": "simsiam"}),
+    "dreamer-tvd": ("Dreamer + TVD (Fig. 11b): Table II's a, b, c for the task", {**_DREAMER, "kl.schedule": "tvd"}),
+}
+
+# Table II: (a, b, c) of beta = min(10^(a t - b), c), t = agent step. Keyed by DMC "domain-task";
+# the paper gives one row for all of Realistic ManiSkill.
+TABLE_II: dict[str, tuple[float, float, float]] = {
+    "hopper-stand": (8e-5, 4.3, 0.015),
+    "cheetah-run": (8e-5, 5.0, 0.007),
+    "cartpole-swingup": (8e-5, 4.0, 0.0025),
+    "walker-stand": (8e-5, 5.0, 0.15),
+    "walker-walk": (8e-5, 5.0, 0.15),
+    "walker-run": (8e-6, 5.0, 0.015),
+    "maniskill": (8e-6, 4.0, 0.0025),
+}
+
+
+def table_ii_row(task_id: str) -> tuple[float, float, float] | None:
+    """Table II's (a, b, c) for a task id such as ``dmc_distracted:walker-walk``; None if not listed."""
+    suite, _, task = task_id.partition(":")
+    if suite == "maniskill":
+        return TABLE_II["maniskill"]
+    return TABLE_II.get(task)
+
+
+def preset_names() -> list[str]:
+    """All method preset names."""
+    return list(PRESETS)
+
+
+def resolve_config(
+    method: str,
+    task: str,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+) -> RunConfig:
+    """The fully resolved config for ``method`` on ``task`` with ``seed``.
+
+    ``overrides`` maps dotted keys (``"kl.a"``, ``"env.videos"``, ``"schedule.total_env_steps"``)
+    to values and is applied last. Tasks outside Table II keep the trainer's default (a, b, c),
+    the authors' code defaults.
+    """
+    if method not in PRESETS:
+        close = difflib.get_close_matches(method, PRESETS, n=3)
+        hint = f" Did you mean {', '.join(close)}?" if close else ""
+        raise ConfigError(f"unknown method {method!r}.{hint} Known methods: {', '.join(PRESETS)}")
+    try:
+        parse_task_id(task)
+    except UnknownTaskError as error:
+        raise ConfigError(str(error)) from None
+    tree = RunConfig().to_dict()
+    set_dotted(tree, "method", method)
+    set_dotted(tree, "seed", seed)
+    set_dotted(tree, "env.task", task)
+    row = table_ii_row(task)
+    if row is not None:
+        for key, value in zip(("kl.a", "kl.b", "kl.c"), row):
+            set_dotted(tree, key, value)
+    _, preset = PRESETS[method]
+    for key, value in preset.items():
+        set_dotted(tree, key, tree["kl"]["c"] if value == "<task c>" else value)
+    for key, value in (overrides or {}).items():
+        set_dotted(tree, key, copy.deepcopy(value))
+    return config_from_dict(tree)

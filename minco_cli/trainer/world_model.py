@@ -1,0 +1,142 @@
+"""The world model: encoder + RSSM + reward head + the optional representation parts.
+
+Which terms the objective has is decided by the config (``loss.representation``,
+``loss.inverse_dynamics``, ``loss.probe_decoder``, ``kl.schedule``); :meth:`WorldModel.losses`
+returns them in a dict, and :func:`weighted_total` weights each by its named scale. So MInCo's
+objective (Eq. 16), Dreamer's (Eq. 6) and RePo's are the same code with different settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from . import losses as L
+from .augment import random_shift
+from .config import RunConfig
+from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, init_log_beta
+from .rssm import RSSM, Rollout
+
+
+@dataclass
+class Batch:
+    """A sampled batch of sequences, time-major: frames (T, B, 3, H, W) uint8, the rest float."""
+
+    frames: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    is_last: torch.Tensor
+
+
+@dataclass
+class WorldModelOutput:
+    losses: dict[str, torch.Tensor]
+    kl_weight: float
+    kl_value: torch.Tensor
+    dual_loss: torch.Tensor | None
+    rollout: Rollout  # view 1's filtered latents: the start states of imagination
+
+
+def preprocess(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 pixels -> float in [-1, 1] (the authors' scaling)."""
+    return frames.float() / 127.5 - 1.0
+
+
+class WorldModel(nn.Module):
+    def __init__(self, config: RunConfig, action_dim: int) -> None:
+        super().__init__()
+        self.config = config
+        network = config.network
+        self.encoder = Encoder(network.embedding_size, config.env.image_size)
+        self.rssm = RSSM(action_dim, network.embedding_size, network.belief_size, network.state_size, network.hidden_size, network.min_std)
+        latent_size = self.rssm.latent_size
+        self.reward_head = ScalarHead(latent_size, network.hidden_size)
+        representation = config.loss.representation
+        needs_decoder = representation == "reconstruction" or config.loss.probe_decoder
+        self.decoder = Decoder(latent_size, network.embedding_size) if needs_decoder else None
+        self.predictor = SimSiamPredictor(network.embedding_size, network.predictor_hidden) if representation == "simsiam" else None
+        self.inverse_dynamics = (
+            InverseDynamics(network.embedding_size, action_dim, network.inverse_hidden)
+            if config.loss.inverse_dynamics == "cross"
+            else None
+        )
+        self.log_beta = init_log_beta(config.kl.init_beta) if config.kl.schedule == "dual" else None
+
+    def model_parameters(self) -> list[nn.Parameter]:
+        """Everything the model optimiser trains (all but RePo's dual variable)."""
+        return [p for name, p in self.named_parameters() if name != "log_beta"]
+
+    def views(self, frames: torch.Tensor) -> list[torch.Tensor]:
+        """One unshifted view, or two independently shifted views of the same sequences."""
+        images = preprocess(frames)
+        augmentation = self.config.augmentation
+        if augmentation.views == 1:
+            return [images]
+        return [random_shift(images, augmentation.max_shift, augmentation.shift_per) for _ in range(2)]
+
+    def kl_weight(self, agent_step: int) -> float:
+        kl = self.config.kl
+        if kl.schedule == "tvd":
+            return L.tvd_kl_weight(agent_step, kl.a, kl.b, kl.c)
+        if kl.schedule == "constant":
+            return kl.weight
+        assert self.log_beta is not None
+        return float(self.log_beta.detach().exp())
+
+    def losses(self, batch: Batch, agent_step: int) -> WorldModelOutput:
+        """All active world-model loss terms for one batch (unweighted by scales)."""
+        config = self.config
+        views = self.views(batch.frames)
+        embeddings = [self.encoder(view) for view in views]
+        # a_t leads from frame t to frame t+1; a_t is a dummy when frame t ends its episode
+        actions = batch.actions[:-1]
+        transition_mask = 1.0 - batch.is_last[:-1]
+        filtered_views = embeddings if config.loss.rssm_views == "both" else embeddings[:1]
+        rollouts = [self.rssm.observe(embedding[1:], actions) for embedding in filtered_views]
+        rollout = rollouts[0]
+
+        kl_terms = [L.balanced_kl(r.posterior, r.prior, config.kl.balance_ratio, config.kl.free_nats) for r in rollouts]
+        kl_loss = torch.stack([term[0] for term in kl_terms]).mean()
+        kl_value = torch.stack([term[1] for term in kl_terms]).mean()
+        dual_loss = None
+        kl_weight = self.kl_weight(agent_step)
+        if config.kl.schedule == "dual":
+            assert self.log_beta is not None
+            weighted_kl, dual_loss = L.dual_kl_losses(kl_loss, self.log_beta, config.kl.target_kl)
+        else:
+            weighted_kl = kl_weight * kl_loss
+
+        terms: dict[str, torch.Tensor] = {
+            # the reward is predicted from view 1's latents only, as in the authors' code
+            "reward": L.reward_loss(self.reward_head(rollout.latent), batch.rewards[:-1], transition_mask),
+            "kl": weighted_kl,
+        }
+        if self.predictor is not None:
+            terms["simsiam"] = L.simsiam_loss(self.predictor(embeddings[0]), self.predictor(embeddings[1]), embeddings[0], embeddings[1])
+        if self.decoder is not None:
+            if config.loss.representation == "reconstruction":
+                terms["reconstruction"] = L.reconstruction_loss(self.decoder(rollout.latent), views[0][1:])
+            else:
+                terms["probe"] = L.reconstruction_loss(self.decoder(rollout.latent.detach()), views[0][1:])
+        if self.inverse_dynamics is not None:
+            terms["inverse_dynamics"] = self.cross_inverse_dynamics(embeddings, actions, transition_mask)
+        return WorldModelOutput(terms, kl_weight, kl_value, dual_loss, rollout)
+
+    def cross_inverse_dynamics(self, embeddings: list[torch.Tensor], actions: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """-J_c-inv (Eq. 14-15): predict a_t from (view 1 at t, view 2 at t+1) and (view 2 at t, view 1 at t+1)."""
+        assert self.inverse_dynamics is not None
+        first, second = embeddings
+        likelihood = self.config.loss.inverse_likelihood
+        directions = [(first[:-1], second[1:]), (second[:-1], first[1:])]
+        return 0.5 * sum(
+            L.inverse_dynamics_nll(*self.inverse_dynamics(now, after), actions, mask, likelihood) for now, after in directions
+        )
+
+
+def weighted_total(terms: dict[str, torch.Tensor], scales: dict[str, float]) -> torch.Tensor:
+    """Sum of each loss term times its named scale; a term without a scale is a bug."""
+    missing = set(terms) - set(scales)
+    assert not missing, f"loss terms without a scale: {sorted(missing)}"
+    return sum(scales[name] * value for name, value in terms.items())

@@ -1,0 +1,75 @@
+"""Normalisation, bootstrap CIs (contain the estimate, narrow with more seeds), profiles, curves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reports_fabricate import FakeRun, write_runs
+
+from minco_cli.reports import load_results
+from minco_cli.reports.stats import bootstrap_aggregate, max_episode_return, mean_curve, performance_profile
+
+
+def test_max_episode_return_per_suite() -> None:
+    assert max_episode_return("dmc:walker-walk", {}) == 1000.0
+    assert max_episode_return("dmc_distracted:cheetah-run", {"env": {"time_limit": 500}}) == 500.0
+    assert max_episode_return("maniskill:PushCube", {}) == pytest.approx(650.0)
+    assert max_episode_return("maniskill:LiftCube", {"env": {"time_limit": 1000}}) == pytest.approx(650.0)
+    assert max_episode_return("maniskill:TurnFaucet", {}) is None
+    assert max_episode_return("toy:reach", {}) is None
+
+
+def _scores(rng: np.random.Generator, seeds: int, tasks: int) -> list[np.ndarray]:
+    return [np.clip(rng.normal(0.5 + 0.05 * task, 0.1, size=seeds), 0, 1) for task in range(tasks)]
+
+
+def test_ci_contains_point_and_narrows_with_more_seeds() -> None:
+    rng = np.random.default_rng(0)
+    few = bootstrap_aggregate(_scores(rng, 3, 4), reps=500)
+    many = bootstrap_aggregate(_scores(rng, 30, 4), reps=500)
+    for estimate in (few, many):
+        for interval in (estimate.iqm, estimate.mean):
+            assert interval.low <= interval.point <= interval.high
+    assert many.iqm.high - many.iqm.low < few.iqm.high - few.iqm.low
+    assert many.mean.high - many.mean.low < few.mean.high - few.mean.low
+    assert (few.tasks, few.runs, many.runs) == (4, 12, 120)
+
+
+def test_aggregate_of_known_scores() -> None:
+    # IQM of 1..8 / 8 pools all runs: the middle half is 3..6 -> 4.5 / 8.
+    scores = [np.array([1.0, 2.0, 3.0, 4.0]) / 8, np.array([5.0, 6.0, 7.0, 8.0]) / 8]
+    estimate = bootstrap_aggregate(scores, reps=200)
+    assert estimate.iqm.point == pytest.approx(4.5 / 8)
+    assert estimate.mean.point == pytest.approx(4.5 / 8)
+
+
+def test_unequal_seed_counts_are_fine() -> None:
+    estimate = bootstrap_aggregate([np.array([0.2]), np.array([0.4, 0.6, 0.8])], reps=200)
+    assert estimate.mean.point == pytest.approx((0.2 + 0.6) / 2)
+    assert estimate.runs == 4
+
+
+def test_performance_profile_shape_and_bounds() -> None:
+    thresholds = np.linspace(0, 1, 11)
+    profile = performance_profile([np.array([0.25, 0.75]), np.array([0.5, 0.95])], thresholds, reps=200)
+    assert profile.fraction[0] == 1.0 and profile.fraction[-1] == 0.0
+    assert profile.fraction[5] == pytest.approx(0.5)  # 0.75 and 0.95 above 0.5
+    assert np.all(profile.low <= profile.fraction + 1e-12) and np.all(profile.fraction <= profile.high + 1e-12)
+    assert np.all(np.diff(profile.fraction) <= 0)
+
+
+def test_mean_curve_counts_only_seeds_that_reach_a_step(tmp_path: Path) -> None:
+    write_runs(
+        tmp_path,
+        [
+            FakeRun("minco", "dmc:walker-walk", 0, [0.0, 100.0, 200.0]),
+            FakeRun("minco", "dmc:walker-walk", 1, [0.0, 300.0], finished=False),
+        ],
+    )
+    curve = mean_curve(load_results(tmp_path).runs)
+    assert curve.env_steps.tolist() == [0, 10_000, 20_000]
+    assert curve.mean.tolist() == [0.0, 200.0, 200.0]
+    assert curve.seeds.tolist() == [2, 2, 1]
+    assert curve.std[1] == pytest.approx(np.std([100.0, 300.0], ddof=1)) and curve.std[2] == 0.0

@@ -1,0 +1,50 @@
+import numpy as np
+import pytest
+import torch
+
+from minco_cli.trainer.presets import resolve_config
+from minco_cli.trainer.world_model import Batch
+
+# A run small enough to finish in seconds on the toy task.
+TINY = {
+    "env.time_limit": 40,
+    "schedule.total_env_steps": 160,
+    "schedule.prefill_env_steps": 40,
+    "schedule.train_every_env_steps": 20,
+    "schedule.train_steps": 2,
+    "schedule.batch_size": 3,
+    "schedule.sequence_length": 6,
+    "schedule.eval_every_env_steps": 40,
+    "schedule.checkpoint_every_env_steps": 40,
+    "network.belief_size": 16,
+    "network.state_size": 4,
+    "network.hidden_size": 16,
+    "network.predictor_hidden": 8,
+    "network.inverse_hidden": 16,
+    "behavior.horizon": 4,
+    "behavior.action_samples": 8,
+    "threads": 1,
+}
+
+
+@pytest.fixture
+def tiny_config():
+    def make(method="minco", **overrides):
+        return resolve_config(method, "toy:reach", 0, {**TINY, **overrides})
+
+    return make
+
+
+@pytest.fixture
+def make_batch():
+    return random_batch
+
+
+def random_batch(steps=5, batch=3, action_dim=2, seed=0):
+    rng = np.random.default_rng(seed)
+    return Batch(
+        frames=torch.as_tensor(rng.integers(0, 256, (steps, batch, 3, 64, 64), dtype=np.uint8)),
+        actions=torch.as_tensor(rng.uniform(-1, 1, (steps, batch, action_dim)).astype(np.float32)),
+        rewards=torch.as_tensor(rng.uniform(0, 1, (steps, batch)).astype(np.float32)),
+        is_last=torch.zeros(steps, batch),
+    )

@@ -1,0 +1,119 @@
+"""The world model's terms: which exist per method, and how the views are paired."""
+
+import pytest
+import torch
+
+from minco_cli.trainer.augment import random_shift
+from minco_cli.trainer.world_model import WorldModel, weighted_total
+
+
+@pytest.mark.parametrize(
+    ("method", "terms"),
+    [
+        ("minco", {"reward", "kl", "simsiam", "inverse_dynamics", "probe"}),
+        ("dreamer", {"reward", "kl", "reconstruction"}),
+        ("repo", {"reward", "kl", "probe"}),
+        ("minco-no-inv", {"reward", "kl", "simsiam", "probe"}),
+        ("minco-no-simsiam", {"reward", "kl", "inverse_dynamics", "probe"}),
+        ("repo-simsiam", {"reward", "kl", "simsiam", "probe"}),
+        ("dreamer-tvd", {"reward", "kl", "reconstruction"}),
+    ],
+)
+def test_each_method_has_exactly_its_terms(tiny_config, make_batch, method, terms):
+    config = tiny_config(method)
+    model = WorldModel(config, action_dim=2)
+    output = model.losses(make_batch(), agent_step=0)
+    assert set(output.losses) == terms == set(config.active_losses())
+    assert torch.isfinite(weighted_total(output.losses, config.loss.scales))
+
+
+def test_a_term_without_scale_is_refused():
+    with pytest.raises(AssertionError, match="simsiam"):
+        weighted_total({"simsiam": torch.tensor(1.0)}, {"reward": 1.0})
+
+
+def test_probe_gradients_never_reach_encoder_or_rssm(tiny_config, make_batch):
+    model = WorldModel(tiny_config("minco"), action_dim=2)
+    output = model.losses(make_batch(), agent_step=0)
+    output.losses["probe"].backward()
+    upstream = list(model.encoder.parameters()) + list(model.rssm.parameters())
+    assert all(p.grad is None or torch.count_nonzero(p.grad) == 0 for p in upstream)
+    assert any(p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in model.decoder.parameters())
+
+
+def test_reconstruction_gradients_do_reach_encoder(tiny_config, make_batch):
+    model = WorldModel(tiny_config("dreamer"), action_dim=2)
+    model.losses(make_batch(), agent_step=0).losses["reconstruction"].backward()
+    assert any(p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in model.encoder.parameters())
+
+
+class RecordingInverse(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def forward(self, embedding, next_embedding):
+        self.calls.append((embedding, next_embedding))
+        return torch.zeros(*embedding.shape[:-1], 2), torch.ones(*embedding.shape[:-1], 2)
+
+
+def test_cross_inverse_dynamics_pairs_views_across_time(tiny_config):
+    model = WorldModel(tiny_config("minco"), action_dim=2)
+    recorder = RecordingInverse()
+    model.inverse_dynamics = recorder
+    first, second = torch.randn(5, 3, 7), torch.randn(5, 3, 7)
+    model.cross_inverse_dynamics([first, second], torch.zeros(4, 3, 2), torch.ones(4, 3))
+    (now_a, after_a), (now_b, after_b) = recorder.calls
+    assert torch.equal(now_a, first[:-1]) and torch.equal(after_a, second[1:])  # (view1_t, view2_t+1)
+    assert torch.equal(now_b, second[:-1]) and torch.equal(after_b, first[1:])  # (view2_t, view1_t+1)
+
+
+def test_terminal_transitions_are_masked_in_inverse_dynamics(tiny_config):
+    model = WorldModel(tiny_config("minco", **{"loss.inverse_likelihood": "squared"}), action_dim=2)
+    model.inverse_dynamics = RecordingInverse()  # predicts zeros
+    actions = torch.ones(4, 3, 2)
+    mask = torch.ones(4, 3)
+    full = model.cross_inverse_dynamics([torch.randn(5, 3, 7)] * 2, actions, mask)
+    actions[2, 1] = 100.0
+    mask[2, 1] = 0.0
+    masked = model.cross_inverse_dynamics([torch.randn(5, 3, 7)] * 2, actions, mask)
+    assert full.item() == pytest.approx(1.0) and masked.item() == pytest.approx(1.0)
+
+
+def test_sequence_shift_is_one_per_sequence_and_the_same_at_every_step():
+    torch.manual_seed(0)
+    frame = torch.rand(1, 4, 3, 16, 16)
+    sequences = frame.expand(6, 4, 3, 16, 16).contiguous()  # every time step shows the same image
+    shifted = random_shift(sequences, 0.2, "sequence")
+    assert torch.allclose(shifted, shifted[:1].expand_as(shifted))  # same shift along time
+    assert not torch.allclose(shifted[0, 0], shifted[0, 1])  # different sequences, different shifts
+    assert not torch.allclose(shifted, sequences)
+
+
+def test_timestep_shift_is_shared_by_sequences_and_varies_in_time():
+    torch.manual_seed(0)
+    frame = torch.rand(1, 1, 3, 16, 16)
+    images = frame.expand(6, 4, 3, 16, 16).contiguous()
+    shifted = random_shift(images, 0.2, "timestep")
+    assert torch.allclose(shifted, shifted[:, :1].expand_as(shifted))  # same across the batch
+    assert not torch.allclose(shifted[0], shifted[1])
+
+
+def test_two_views_differ_and_each_keeps_one_shift_along_time(tiny_config):
+    model = WorldModel(tiny_config("minco", **{"augmentation.max_shift": 0.2}), action_dim=2)
+    frames = torch.randint(0, 256, (1, 2, 3, 64, 64), dtype=torch.uint8).expand(5, 2, 3, 64, 64)
+    first, second = model.views(frames)
+    assert not torch.allclose(first, second)
+    for view in (first, second):
+        assert torch.allclose(view, view[:1].expand_as(view))
+
+
+def test_rssm_views_first_filters_only_view_one(tiny_config, make_batch):
+    both = WorldModel(tiny_config("minco"), action_dim=2)
+    first_only = WorldModel(tiny_config("minco", **{"loss.rssm_views": "first"}), action_dim=2)
+    calls = []
+    for model in (both, first_only):
+        original = model.rssm.observe
+        model.rssm.observe = lambda *args, _o=original: calls.append(1) or _o(*args)
+        model.losses(make_batch(), agent_step=0)
+    assert len(calls) == 3  # two for "both", one for "first"
