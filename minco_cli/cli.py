@@ -9,6 +9,11 @@ import typer
 # MuJoCo renders headless through EGL unless the user chose another backend.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from typing import Annotated  # noqa: E402
+
+from minco_cli.commands import envs as env_commands  # noqa: E402
+from minco_cli.commands import reports as report_commands  # noqa: E402
+from minco_cli.commands import run as run_commands  # noqa: E402
 from minco_cli.commands import train as train_commands  # noqa: E402
 
 app = typer.Typer(
@@ -20,10 +25,27 @@ app = typer.Typer(
 )
 bench_app = typer.Typer(help="Benchmarks, printed as tables with ratios measured side by side.", no_args_is_help=True)
 
+app.command("run")(run_commands.run_command)
+app.command("ablate")(run_commands.ablate_command)
+app.command("status")(run_commands.status_command)
+app.command("table")(report_commands.table_command)
+app.command("plot")(report_commands.plot_command)
 app.command("train")(train_commands.train_command)
 app.command("presets")(train_commands.presets_command)
 app.command("config")(train_commands.config_command)
+app.add_typer(env_commands.app, name="envs")
 app.add_typer(bench_app, name="bench")
+bench_app.command("runner")(run_commands.bench_runner_command)
+
+
+@bench_app.command("envs")
+def bench_envs_command(
+    frames: Annotated[int, typer.Option(help="frames rendered per suite and render path")] = 200,
+    videos: Annotated[str | None, typer.Option(help="video dir or glob for the distracted suite (default: procedural)")] = None,
+    maniskill: Annotated[bool, typer.Option(help="include ManiSkill (needs SAPIEN and a Vulkan driver)")] = True,
+) -> None:
+    """Frames per second of each suite at 64x64: dm-control's default render, the faithful path, fast_render."""
+    env_commands.bench_envs(frames=frames, videos=videos, include_maniskill=maniskill)
 
 
 def main() -> None:

@@ -91,7 +91,9 @@ def checkpointing_job(config: RunConfig, run_dir: Path) -> dict[str, Any]:
     return summary
 
 
-def slow_job(config: RunConfig, run_dir: Path) -> dict[str, Any]:
-    """Runs for ``env.options.standin_seconds`` (long), reporting progress; for Ctrl-C and kills."""
+def slow_job(config: RunConfig, run_dir: Path) -> None:
+    """Reports progress, then runs until stopped (two minutes at most); for Ctrl-C and kills."""
     _count(run_dir)
-    return sleep_job(config, run_dir)
+    atomic_write_json(run_dir / "progress.json", {"env_step": 0, "total_env_steps": 1, "last_eval_return": None,
+                                                  "wall_time": 0.0})
+    time.sleep(120)

@@ -28,6 +28,11 @@ TINY = {
 
 
 @pytest.fixture
+def tiny_overrides():
+    return dict(TINY)
+
+
+@pytest.fixture
 def tiny_config():
     def make(method="minco", **overrides):
         return resolve_config(method, "toy:reach", 0, {**TINY, **overrides})

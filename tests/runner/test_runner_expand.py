@@ -1,0 +1,150 @@
+"""Expansion: deterministic order, resolved configs, stable hashes, run directories."""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+import pytest
+
+from minco_cli.runner import expand as expand_module
+from minco_cli.runner.ablate import ablation
+from minco_cli.runner.expand import config_hash, expand
+from minco_cli.runner.paths import REPO_ROOT, shipped_recipes
+from minco_cli.runner.recipe import RecipeError, load_recipe
+from minco_cli.trainer.presets import TABLE_II
+
+
+def test_order_is_methods_tasks_seeds_axes_toggles(write_recipe) -> None:
+    path = write_recipe("""
+        methods: [minco, dreamer]
+        tasks: [toy:reach]
+        seeds: [3, 1]
+        axes:
+          kl.c: [0.1, 0.2]
+        toggles: [tvd]
+        """)
+    jobs = expand(load_recipe(path)).jobs
+    points = [(job.method, job.seed, job.variables["kl.c"]) for job in jobs]
+    assert points[:4] == [("minco", 3, 0.1), ("minco-no-tvd", 3, 0.1), ("minco", 3, 0.2), ("minco-no-tvd", 3, 0.2)]
+    assert points[4][1] == 1 and points[8][0] == "dreamer" and points[9][0] == "dreamer-tvd"
+    assert len(jobs) == 16
+    assert [job.hash for job in jobs] == [job.hash for job in expand(load_recipe(path)).jobs]
+
+
+def test_configs_are_resolved_with_overrides_in_order(write_recipe) -> None:
+    path = write_recipe("""
+        name: layered
+        methods:
+          - minco
+          - {preset: dreamer, name: dreamer-fn1, overrides: {kl.free_nats: 1.0}}
+        tasks: [toy:reach]
+        budget: {total_env_steps: 5000, batch_size: 8}
+        overrides: {kl.c: 0.5}
+        task_overrides:
+          toy:reach: {kl.c: 0.25, schedule.batch_size: 4}
+        """)
+    minco, dreamer = expand(load_recipe(path)).jobs
+    assert minco.config["schedule"]["total_env_steps"] == 5000
+    assert minco.config["schedule"]["batch_size"] == 4  # the task's override beats the budget
+    assert minco.config["kl"]["c"] == 0.25
+    assert dreamer.config["kl"]["free_nats"] == 1.0 and dreamer.preset == "dreamer"
+    assert dreamer.run_dir == f"layered/dreamer-fn1/toy_reach/seed0-{dreamer.hash[:8]}"
+
+
+def test_hash_is_the_canonical_config_digest() -> None:
+    from minco_cli.trainer.presets import resolve_config
+
+    config = resolve_config("minco", "toy:reach", 0).to_dict()
+    shuffled = dict(random.sample(list(config.items()), len(config)))
+    assert config_hash(shuffled) == config_hash(config)
+    assert config_hash({**config, "seed": 1}) != config_hash(config)
+
+
+def test_hash_does_not_depend_on_where_the_checkout_is(write_recipe, monkeypatch, tmp_path: Path) -> None:
+    path = write_recipe("methods: [minco]\ntasks: [toy:reach]\nvideos: {train: ../clips}\n")
+    here = expand(load_recipe(path)).jobs[0]
+    elsewhere = tmp_path / "another" / "checkout"
+    monkeypatch.setattr(expand_module, "REPO_ROOT", elsewhere)
+    monkeypatch.setattr("minco_cli.runner.recipe.REPO_ROOT", elsewhere)
+    there = expand(load_recipe(path)).jobs[0]
+    assert there.config["env"]["videos"] == str(elsewhere.parent / "clips")
+    assert here.config["env"]["videos"] == str(REPO_ROOT.parent / "clips")
+    assert there.hash == here.hash
+
+
+def test_videos_relative_to_the_recipe(write_recipe, tmp_path: Path) -> None:
+    path = write_recipe("methods: [minco]\ntasks: [toy:reach]\nvideos: {train: clips, relative_to: recipe}\n")
+    assert expand(load_recipe(path)).jobs[0].config["env"]["videos"] == str(tmp_path / "clips")
+
+
+def test_duplicate_grid_points_are_merged(write_recipe) -> None:
+    path = write_recipe("methods: [minco-no-tvd, minco, {preset: minco, name: again}]\ntasks: [toy:reach]\n")
+    grid = expand(load_recipe(path))
+    assert [job.method for job in grid.jobs] == ["minco-no-tvd", "minco"]
+    assert grid.duplicates == 1
+
+
+def test_ablation_derives_variants_with_the_recipe_settings(write_recipe) -> None:
+    path = write_recipe("""
+        name: base
+        methods: [minco, dreamer]
+        tasks: [toy:reach]
+        seeds: 3
+        budget: {total_env_steps: 2000}
+        """)
+    planned = ablation(load_recipe(path), ["simsiam", "tvd"], seeds=[0, 7])
+    assert [(job.method, job.seed) for job in planned.variants.jobs] == [
+        ("minco-no-simsiam", 0), ("minco-no-tvd", 0), ("minco-no-simsiam", 7), ("minco-no-tvd", 7)]
+    assert all(job.config["schedule"]["total_env_steps"] == 2000 for job in planned.variants.jobs)
+    assert [job.method for job in planned.base_jobs] == ["minco", "minco"]
+    no_tvd = planned.variants.jobs[1].config["kl"]
+    assert no_tvd["schedule"] == "constant"
+    with pytest.raises(RecipeError, match="base method 'mico' is not in the recipe"):
+        ablation(load_recipe(path), ["tvd"], base="mico")
+    with pytest.raises(RecipeError, match="--drop takes one or more of"):
+        ablation(load_recipe(path), ["tv"])
+
+
+def _load_shipped(path: Path):
+    try:
+        return expand(load_recipe(path))
+    except RecipeError as error:
+        if "unknown task id" in str(error):
+            pytest.skip(f"{path.name}: its environment suite is not registered here ({error})")
+        raise
+
+
+@pytest.mark.parametrize("name", sorted(shipped_recipes()))
+def test_shipped_recipes_expand(name: str) -> None:
+    grid = _load_shipped(shipped_recipes()[name])
+    assert grid.jobs and grid.duplicates == 0
+
+
+def test_distracted_dmc_is_the_paper_grid() -> None:
+    grid = _load_shipped(REPO_ROOT / "recipes" / "distracted_dmc.yaml")
+    assert len(grid.jobs) == 6 * 3 * 5
+    assert {job.config["schedule"]["total_env_steps"] for job in grid.jobs} == {1_000_000}
+    walker_run = next(j for j in grid.jobs if j.task == "dmc_distracted:walker-run" and j.method == "minco")
+    assert (walker_run.config["kl"]["a"], walker_run.config["kl"]["b"], walker_run.config["kl"]["c"]) == TABLE_II["walker-run"]
+
+
+def test_ablation_recipes_share_jobs_with_the_paper_recipe() -> None:
+    paper = {job.hash for job in _load_shipped(REPO_ROOT / "recipes" / "distracted_dmc.yaml").jobs}
+    components = _load_shipped(REPO_ROOT / "ablations" / "minco_components.yaml").jobs
+    assert {job.hash for job in components if job.method == "minco"} <= paper
+    derived = ablation(load_recipe(REPO_ROOT / "recipes" / "distracted_dmc.yaml"), ["inv", "simsiam", "tvd"])
+    assert {job.hash for job in derived.variants.jobs} == {job.hash for job in components if job.method != "minco"}
+
+
+def test_quickstart_points_at_the_shared_clips() -> None:
+    job = _load_shipped(REPO_ROOT / "recipes" / "quickstart.yaml").jobs[0]
+    assert job.config["env"]["videos"] == str(REPO_ROOT.parent / "shared" / "data" / "videos" / "train")
+    assert json.loads(json.dumps(job.to_dict())) == job.to_dict()
+
+
+def test_unknown_task_suggests_close_task_ids(write_recipe) -> None:
+    with pytest.raises(RecipeError) as caught:
+        load_recipe(write_recipe("methods: [minco]\ntasks: [tyo:reach]\n"))
+    assert "toy:reach" in str(caught.value)

@@ -1,0 +1,50 @@
+"""The real trainer through the queue, on the toy task with a tiny budget."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from minco_cli.runner.api import ExitCode, RunOptions, run_recipe, status_rows
+
+trainer = pytest.importorskip("minco_cli.trainer.run")
+
+TINY = """
+name: tiny
+methods: [minco]
+tasks: [toy:reach]
+seeds: [0]
+budget:
+  total_env_steps: 40
+  prefill_env_steps: 40
+  train_every_env_steps: 20
+  train_steps: 1
+  batch_size: 2
+  sequence_length: 8
+  eval_every_env_steps: 40
+  eval_episodes: 1
+  checkpoint_every_env_steps: 40
+overrides:
+  env.time_limit: 20
+resources: {workers: 1, max_attempts: 1}
+"""
+
+
+@pytest.mark.skipif(not hasattr(trainer, "train"), reason="the trainer has no train() yet")
+def test_the_real_trainer_runs_through_the_queue(write_recipe, tmp_path: Path) -> None:
+    results = tmp_path / "results"
+    recipe = write_recipe(TINY)
+    result = run_recipe(recipe, RunOptions(results=results, live=False), Console(file=io.StringIO()))
+    (row,) = status_rows(results)
+    run_dir = results / row.run_dir
+    assert result.exit_code == ExitCode.OK, (run_dir / "log.txt").read_text()
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "done"
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["env"]["task"] == "toy:reach" and config["schedule"]["total_env_steps"] == 40
+    assert (run_dir / "metrics.csv").exists() and (run_dir / "job.json").exists()
+    again = run_recipe(recipe, RunOptions(results=results, live=False), Console(file=io.StringIO()))
+    assert again.enqueued.done == [row.hash]

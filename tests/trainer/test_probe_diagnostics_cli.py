@@ -1,0 +1,64 @@
+"""Probe reconstructions from a checkpoint, the gradient diagnostic, and the trainer's CLI."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from minco_cli.cli import app
+from minco_cli.trainer.config import ConfigError
+from minco_cli.trainer.diagnostics import encoder_gradient_cosine
+from minco_cli.trainer.probe import probe_reconstructions
+from minco_cli.trainer.run import train
+
+
+def test_gradient_cosine_by_hand():
+    weight = torch.nn.Parameter(torch.tensor([1.0, 2.0]))
+    kl_term = (weight * torch.tensor([1.0, 0.0])).sum()
+    aligned = (weight * torch.tensor([2.0, 0.0])).sum()
+    opposed = (weight * torch.tensor([-1.0, 0.0])).sum()
+    orthogonal = (weight * torch.tensor([0.0, 3.0])).sum()
+    assert encoder_gradient_cosine(kl_term, aligned, [weight]) == pytest.approx(1.0)
+    assert encoder_gradient_cosine(kl_term, opposed, [weight]) == pytest.approx(-1.0)
+    assert encoder_gradient_cosine(kl_term, orthogonal, [weight]) == pytest.approx(0.0)
+
+
+def test_probe_reconstructions_come_from_the_checkpoint(tiny_config, tmp_path):
+    with pytest.raises(ConfigError, match="not a run directory"):
+        probe_reconstructions(tmp_path / "nothing", 4)
+    train(tiny_config("repo"), tmp_path, stop_at_env_step=40)
+    originals, reconstructions = probe_reconstructions(tmp_path, 5)
+    assert originals.shape == reconstructions.shape == (5, 3, 64, 64)
+    assert originals.dtype == reconstructions.dtype == np.uint8
+    assert not np.array_equal(originals, reconstructions)
+
+
+def test_cli_train_config_and_presets(tmp_path, tiny_overrides):
+    runner = CliRunner()
+    sets = [arg for key, value in tiny_overrides.items() for arg in ("--set", f"{key}={json.dumps(value)}")]
+    result = runner.invoke(app, ["train", "--method", "dreamer", "--run-dir", str(tmp_path / "run"), *sets])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["status"] == "done"
+
+    result = runner.invoke(app, ["config", "minco", "dmc_distracted:walker-walk", "--set", "kl.c=0.2"])
+    assert result.exit_code == 0 and "c: 0.2" in result.output and "representation: simsiam" in result.output
+
+    result = runner.invoke(app, ["presets"])
+    assert result.exit_code == 0 and "minco-no-tvd" in result.output and "walker-run" in result.output
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["config", "minco", "toy:reach", "--set", "kl.aa=1"], "did you mean a"),
+        (["config", "minco", "dmc:walker-wlk"], "walker-walk"),
+        (["config", "minko", "toy:reach"], "Did you mean minco"),
+        (["train", "--set", "novalue"], "KEY=VALUE"),
+    ],
+)
+def test_cli_bad_input_exits_2_with_the_setting_named(args, message):
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2
+    assert message in " ".join(result.output.split())
