@@ -2,7 +2,8 @@
 
 Run by ``make learning-check`` (about 10 minutes on 2 CPU cores). Prints the random policy's
 mean return and the trained agent's final evaluation returns, and exits non-zero when the agent
-is not clearly better (mean final return above random + 3 standard deviations of random).
+is not clearly better: its mean final return must exceed the random policy's mean by at least
+``max(10, 3 x the random returns' standard deviation)``.
 """
 
 from __future__ import annotations
@@ -72,13 +73,13 @@ def main() -> int:
     evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if '"kind": "eval"' in line]
     random_returns = random_policy_returns(20, args.seed)
     final = [value for record in evals[-2:] for value in record["eval_returns"]]
-    threshold = float(np.mean(random_returns) + 3 * np.std(random_returns))
+    threshold = float(np.mean(random_returns) + max(10.0, 3 * np.std(random_returns)))
     print(f"method {args.method}, {config.schedule.total_env_steps} env steps, {minutes:.1f} min")
     print("eval return by env step: " + ", ".join(f"{r['env_step']}: {r['eval_return']:.1f}" for r in evals))
     print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes)")
     print(f"trained agent return:  {np.mean(final):.1f} +- {np.std(final):.1f} (last 2 evaluations, {len(final)} episodes)")
     learned = float(np.mean(final)) > threshold
-    print("LEARNED: above random + 3 std" if learned else f"NOT LEARNED: not above {threshold:.1f}")
+    print(f"LEARNED: above {threshold:.1f}" if learned else f"NOT LEARNED: not above {threshold:.1f}")
     if args.run_dir is None:
         shutil.rmtree(run_dir, ignore_errors=True)
     return 0 if learned else 1

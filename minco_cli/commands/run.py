@@ -17,12 +17,12 @@ from rich.markup import escape
 from rich.table import Table
 
 from minco_cli.runner.ablate import DEFAULT_ABLATION_RECIPE, ablation
-from minco_cli.runner.queue import JobRow
 from minco_cli.runner.api import ExitCode, RunOptions, RunResult, known_states, plan, run_grid, status_rows
 from minco_cli.runner.bench import BUSY_GOAL, OVERHEAD_GOAL_S, bench_runner
 from minco_cli.runner.execute import DEFAULT_JOB_FN
 from minco_cli.runner.expand import Job
 from minco_cli.runner.paths import UnsafePathError, find_recipe
+from minco_cli.runner.queue import JobRow
 from minco_cli.runner.recipe import RecipeError, load_recipe
 
 console = Console()
@@ -63,7 +63,7 @@ def job_table(jobs: Sequence[Job], states: Sequence[str], limit: int) -> Table:
     table = Table(title=None, show_lines=False)
     for column in ("#", "recipe", "method", "task", "seed", "variables", "hash", "state"):
         table.add_column(column, overflow="fold")
-    shown = list(zip(jobs, states))[: limit or None]
+    shown = list(zip(jobs, states, strict=True))[: limit or None]
     for index, (job, state) in enumerate(shown, start=1):
         variables = ", ".join(f"{key}={value}" for key, value in job.variables.items())
         table.add_row(str(index), job.recipe, job.method, job.task, str(job.seed), variables, job.short_hash, state)

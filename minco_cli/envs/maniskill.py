@@ -25,6 +25,7 @@ a private directory under /tmp is created and used before SAPIEN is imported.
 from __future__ import annotations
 
 import glob
+import json
 import os
 import stat
 import tempfile
@@ -40,6 +41,8 @@ from .videos import FrameBank, procedural_frame_bank, video_frame_bank
 TASKS = ("PushCube", "LiftCube", "TurnFaucet")
 PROTOCOLS = ("composite", "repo")
 TURN_FAUCET_MODEL_ID = "5021"  # RePo's faucet
+# ManiSkill2 loaded the convex-decomposed URDF; ManiSkill3's loader also accepts the fixed one.
+TURN_FAUCET_URDF_NAMES = ("mobility_cvx.urdf", "mobility_fixed.urdf")
 
 OPTION_SPECS: dict[str, OptionSpec] = {
     "protocol": OptionSpec(str, "composite", PROTOCOLS, "composited video frames or a .glb arena"),
@@ -78,27 +81,34 @@ def resolve_scene_files(spec: str) -> tuple[str, ...]:
     return files
 
 
-def check_turn_faucet_assets() -> None:
-    """Raise with download instructions when PartNet-Mobility's faucet model is missing."""
+def check_turn_faucet_assets() -> Path:
+    """The faucet model's URDF; an error with download instructions when it is missing."""
     ensure_xdg_runtime_dir()
     from mani_skill import ASSET_DIR
 
     model_dir = Path(ASSET_DIR) / "partnet_mobility" / "dataset" / TURN_FAUCET_MODEL_ID
-    if not model_dir.is_dir():
-        raise ManiSkillSetupError(
-            f"maniskill:TurnFaucet needs the PartNet-Mobility faucet model {TURN_FAUCET_MODEL_ID}, "
-            f"not found at {model_dir}. Download it (internet needed, PartNet-Mobility's terms apply) with "
-            "`python -m mani_skill.utils.download_asset partnet_mobility_faucet`, or point MS_ASSET_DIR "
-            f"at a directory holding partnet_mobility/dataset/{TURN_FAUCET_MODEL_ID}."
-        )
+    for name in TURN_FAUCET_URDF_NAMES:
+        if (model_dir / name).is_file():
+            return model_dir / name
+    where = f"at {model_dir}" if not model_dir.is_dir() else f"in {model_dir} (no {' or '.join(TURN_FAUCET_URDF_NAMES)})"
     raise ManiSkillSetupError(
-        "maniskill:TurnFaucet: the PartNet-Mobility assets are present, but RePo's TurnFaucet (ManiSkill2's "
-        "dense reward, which ManiSkill3 does not provide) is not ported yet; use PushCube or LiftCube."
+        f"maniskill:TurnFaucet needs the PartNet-Mobility faucet model {TURN_FAUCET_MODEL_ID}, "
+        f"not found {where}. Download it (internet needed, PartNet-Mobility's terms apply) with "
+        "`python -m mani_skill.utils.download_asset partnet_mobility_faucet`, or point MS_ASSET_DIR "
+        f"at a directory holding partnet_mobility/dataset/{TURN_FAUCET_MODEL_ID}."
     )
 
 
+def turn_faucet_model_info() -> dict[str, Any]:
+    """ManiSkill's metadata of the faucet model (scale, semantics), shipped with the package."""
+    from mani_skill import PACKAGE_ASSET_DIR
+
+    path = Path(PACKAGE_ASSET_DIR) / "partnet_mobility" / "meta" / "info_faucet_train.json"
+    return json.loads(path.read_text())[TURN_FAUCET_MODEL_ID]
+
+
 class ManiSkillEnv:
-    """One control step of a RePo cube task, its frame composited or shown in its arena."""
+    """One control step of a RePo task, its frame composited or shown in its arena."""
 
     def __init__(self, task_env: Any, background: FrameBank | None, image_size: int, reconfigure_each_reset: bool) -> None:
         self.env = task_env
@@ -169,8 +179,9 @@ def _background(settings: EnvSettings, options: dict[str, Any], seed: int, mode:
 def make(task: str, settings: EnvSettings, seed: int, mode: Mode) -> ManiSkillEnv:
     """Build a Realistic ManiSkill task on the CPU (simulation and rendering)."""
     options = resolve_options("maniskill", settings.options, OPTION_SPECS)
+    task_kwargs: dict[str, Any] = {}
     if task == "TurnFaucet":
-        check_turn_faucet_assets()
+        task_kwargs = {"faucet_urdf": str(check_turn_faucet_assets()), "faucet_info": turn_faucet_model_info()}
     is_repo = options["protocol"] == "repo"
     if is_repo and options["scene"] is None:
         raise EnvOptionError("env option 'scene' (a .glb file, directory or glob) is required by maniskill protocol 'repo'.")
@@ -189,6 +200,7 @@ def make(task: str, settings: EnvSettings, seed: int, mode: Mode) -> ManiSkillEn
         arena_paths=arena_paths,
         arena_seed=seed,
         image_size=settings.image_size,
+        **task_kwargs,
     )
     task_env.reset(seed=seed)
     background = None if is_repo else _background(settings, options, seed, mode)

@@ -1,9 +1,10 @@
 """``toy:reach``: a tiny pixel task that renders in microseconds, for tests and learning checks.
 
-A point moves in the unit square (its velocity is the action); the reward is dense, rising
-linearly to 1 as the point reaches a target drawn at reset. Both are drawn as discs on a dark
-background. A random policy scores little; a policy that steers to the target scores near
-``time_limit / action_repeat``. It is not a benchmark of the paper.
+A point moves in the unit square (its velocity is the action) and must reach the target at the
+centre. Each episode starts the point at least ``_START_DISTANCE`` from the target; the reward is
+dense, rising linearly from 0 at ``_REWARD_RADIUS`` to 1 on the target. Both are drawn as discs on a
+dark background. A random policy scores little; a policy that steers to the target and stays there
+scores near ``time_limit / action_repeat``. It is not a benchmark of the paper.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from .base import EnvSettings, Mode
 TASKS = ("reach",)
 
 _SPEED = 0.08
-_REWARD_RADIUS = 0.6
+_REWARD_RADIUS = 0.3
+_START_DISTANCE = 0.35
+_TARGET = np.array([0.5, 0.5])
 
 
 class ToyReach:
@@ -30,27 +33,27 @@ class ToyReach:
         self._size = image_size
         self._rng = np.random.default_rng(seed)
         self._position = np.zeros(2)
-        self._target = np.zeros(2)
         grid = (np.arange(image_size) + 0.5) / image_size
         self._xs, self._ys = np.meshgrid(grid, grid)
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self._position = self._rng.uniform(0.1, 0.9, size=2)
-        self._target = self._rng.uniform(0.1, 0.9, size=2)
+        self._position = self._rng.uniform(0.05, 0.95, size=2)
+        while np.linalg.norm(self._position - _TARGET) < _START_DISTANCE:
+            self._position = self._rng.uniform(0.05, 0.95, size=2)
         return self.render(), {}
 
     def step(self, action: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
         self._position = np.clip(self._position + _SPEED * np.asarray(action, dtype=float), 0.0, 1.0)
-        distance = float(np.linalg.norm(self._position - self._target))
+        distance = float(np.linalg.norm(self._position - _TARGET))
         reward = max(0.0, 1.0 - distance / _REWARD_RADIUS)
         return reward, False, {"distance": distance}
 
     def render(self) -> np.ndarray:
         frame = np.full((3, self._size, self._size), 20, dtype=np.uint8)
         radius = 0.08
-        for centre, colour in ((self._target, (40, 220, 40)), (self._position, (230, 60, 60))):
+        for centre, colour in ((_TARGET, (40, 220, 40)), (self._position, (230, 60, 60))):
             inside = (self._xs - centre[0]) ** 2 + (self._ys - centre[1]) ** 2 < radius**2
             for channel, value in enumerate(colour):
                 frame[channel][inside] = value

@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +98,7 @@ def write_job_json(run_dir: Path, job: Job, attempt: int, provenance: dict[str, 
         "hash": job.hash,
         "variables": job.variables,
         "attempt": attempt,
-        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
         **host_info(),
         "pid": os.getpid(),
         **provenance,
@@ -118,7 +118,7 @@ def execute_job(payload: Payload) -> Outcome:
     run_dir = Path(payload.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     print(f"== minco: job {job.hash[:8]} attempt {payload.attempt}, pid {os.getpid()}, "
-          f"{datetime.now(timezone.utc).isoformat(timespec='seconds')} ==", flush=True)
+          f"{datetime.now(UTC).isoformat(timespec='seconds')} ==", flush=True)
     try:
         with run_dir_lock(run_dir):
             write_job_json(run_dir, job, payload.attempt, payload.provenance)

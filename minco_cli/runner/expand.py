@@ -118,7 +118,7 @@ def _iterate_jobs(recipe: Recipe) -> Iterator[Job]:
             for seed in spec.seeds:
                 for point in axis_points:
                     point_settings = dict(settings)
-                    for key, (value_index, value) in zip(axis_keys, point):
+                    for key, (value_index, value) in zip(axis_keys, point, strict=True):
                         point_settings[key] = (("axes", key, value_index), value)
                     for toggle in toggles:
                         yield _make_job(recipe, method_index, method, task, seed, point_settings, toggle)

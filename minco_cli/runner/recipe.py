@@ -402,7 +402,7 @@ def global_settings(spec: RecipeSpec) -> list[tuple[str, Location, Any]]:
     """(dotted key, where it was written, value) of every setting all jobs get: budget, overrides, videos."""
     settings = [(f"schedule.{key}", ("budget", key), value) for key, value in spec.budget.items()]
     settings += [(key, ("overrides", key), value) for key, value in spec.overrides.items()]
-    for key, attribute in zip(VIDEO_KEYS, ("train", "eval")):
+    for key, attribute in zip(VIDEO_KEYS, ("train", "eval"), strict=True):
         value = getattr(spec.videos, attribute)
         if value is not None:
             settings.append((key, ("videos", attribute), value))

@@ -143,7 +143,7 @@ class ScheduleConfig(_Section):
     sequence_length: int = 50
     eval_every_env_steps: int = 10_000
     eval_episodes: int = Field(1, description="episodes per evaluation (authors: 1)")
-    checkpoint_every_env_steps: int = 50_000
+    checkpoint_every_env_steps: int = Field(10_000, description="checkpoints are taken at the first episode end past each multiple")
 
 
 class ReplayConfig(_Section):
