@@ -36,6 +36,7 @@ app.command("config")(train_commands.config_command)
 app.add_typer(env_commands.app, name="envs")
 app.add_typer(bench_app, name="bench")
 bench_app.command("runner")(run_commands.bench_runner_command)
+bench_app.command("trainer")(train_commands.bench_trainer_command)
 
 
 @bench_app.command("envs")

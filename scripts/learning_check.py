@@ -25,10 +25,10 @@ from minco_cli.trainer.run import train
 # Reduced config: short episodes, small batches, few gradient steps. Everything else is the preset.
 OVERRIDES: dict[str, object] = {
     "env.time_limit": 100,
-    "schedule.total_env_steps": 16_000,
+    "schedule.total_env_steps": 12_000,
     "schedule.prefill_env_steps": 2_000,
-    "schedule.train_every_env_steps": 100,
-    "schedule.train_steps": 6,
+    "schedule.train_every_env_steps": 50,
+    "schedule.train_steps": 5,
     "schedule.batch_size": 12,
     "schedule.sequence_length": 16,
     "schedule.eval_every_env_steps": 2_000,

@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from minco_cli.trainer.bench import time_trainer
 from minco_cli.trainer.config import ConfigError, RunConfig
 from minco_cli.trainer.errors import TrainingError
 from minco_cli.trainer.presets import PRESETS, TABLE_II, resolve_config
@@ -92,3 +93,28 @@ def config_command(
         console.print(f"[red]error:[/red] {error}")
         raise typer.Exit(2) from None
     typer.echo(yaml.safe_dump(config.to_dict(), sort_keys=False))
+
+
+def bench_trainer_command(
+    methods: Annotated[list[str], typer.Option("--method", help="methods to time (repeatable)")] = ["minco", "dreamer", "repo"],
+    batch_size: Annotated[int, typer.Option(help="sequences per batch (paper: 50)")] = 50,
+    sequence_length: Annotated[int, typer.Option(help="steps per sequence (paper: 50)")] = 50,
+    steps: Annotated[int, typer.Option(help="timed gradient steps per method, after one warm-up")] = 3,
+    device: Annotated[str, typer.Option(help="auto, cpu or cuda")] = "auto",
+) -> None:
+    """Seconds per gradient step and per action for each method, and the hours a 1M-step run would take."""
+    timings = time_trainer(methods, batch_size, sequence_length, steps, device)
+    reference = timings[0].seconds_per_gradient_step
+    table = Table(title=f"Trainer speed, batch {batch_size} x {sequence_length}, device {timings[0].device}")
+    for column in ("method", "s / gradient step", f"x {timings[0].method}", "ms / action", "hours / 1M env steps*"):
+        table.add_column(column, justify="right")
+    for timing in timings:
+        table.add_row(
+            timing.method,
+            f"{timing.seconds_per_gradient_step:.3f}",
+            f"{timing.seconds_per_gradient_step / reference:.2f}",
+            f"{1000 * timing.seconds_per_action:.1f}",
+            f"{timing.hours_per_million_env_steps():.1f}",
+        )
+    console.print(table)
+    console.print("* 100,000 gradient steps + 500,000 actions; environment stepping and rendering not included (see `minco bench envs`)")

@@ -1,6 +1,10 @@
 """``maniskill:<task>``: Realistic ManiSkill (RePo's tasks, ported to ManiSkill3 / SAPIEN 3).
 
-Tasks: PushCube, LiftCube (no downloads needed) and TurnFaucet (needs PartNet-Mobility). Their
+Tasks: PushCube, LiftCube (no downloads needed) and TurnFaucet, which needs PartNet-Mobility's
+faucet model 5021: ``partnet_mobility/dataset/5021/mobility_cvx.urdf`` (or ``mobility_fixed.urdf``)
+under ManiSkill's asset directory (``MS_ASSET_DIR``), fetched with ``python -m
+mani_skill.utils.download_asset partnet_mobility_faucet``; without it ``make`` stops with an error
+saying so. Its scale and switch link come from the metadata shipped with mani-skill. Their
 definitions (fixed initial poses and goals, dense rewards, camera, 100-step episodes that do not
 end on success) are documented in :mod:`minco_cli.envs.maniskill_tasks`. RePo used no action
 repeat and 100-step episodes: set ``env.action_repeat: 1`` and ``env.time_limit: 100`` in a
@@ -11,8 +15,9 @@ Backgrounds (option ``protocol``):
 - ``composite`` (default, runs out of the box): the frames of ``EnvSettings.videos`` (colour;
   eval envs use ``eval_videos`` when set), or the procedural pattern when no videos are set, are
   written wherever ManiSkill's segmentation shows nothing or the (invisible) ground, i.e. behind
-  the robot and the cube. One frame per step, as in Distracted DMC. Not RePo's protocol: theirs
-  is a 3D scan around the workspace, with parallax and lighting that a flat video lacks.
+  the robot, the cube or the faucet. One frame per step, as in Distracted DMC. Not RePo's
+  protocol: theirs is a 3D scan around the workspace, with parallax and lighting that a flat
+  video lacks.
 - ``repo``: RePo's protocol, a household scan (Matterport3D or ReplicaCAD ``.glb``, which need a
   licence and are not shipped) given by option ``scene`` (a file, directory or glob of ``.glb``),
   loaded as a static visual arena; with several files one is drawn per reset.
@@ -90,7 +95,8 @@ def check_turn_faucet_assets() -> Path:
     for name in TURN_FAUCET_URDF_NAMES:
         if (model_dir / name).is_file():
             return model_dir / name
-    where = f"at {model_dir}" if not model_dir.is_dir() else f"in {model_dir} (no {' or '.join(TURN_FAUCET_URDF_NAMES)})"
+    names = " or ".join(TURN_FAUCET_URDF_NAMES)
+    where = f"in {model_dir} (no {names})" if model_dir.is_dir() else f"at {model_dir}"
     raise ManiSkillSetupError(
         f"maniskill:TurnFaucet needs the PartNet-Mobility faucet model {TURN_FAUCET_MODEL_ID}, "
         f"not found {where}. Download it (internet needed, PartNet-Mobility's terms apply) with "

@@ -33,9 +33,10 @@ ManiSkill3 measures contact force, so the threshold is 1e-6 / 0.002 s = 5e-4 N.
 
 TurnFaucet (RePo's ``TurnFaucetMatterport``, a subclass of ManiSkill2's ``TurnFaucetEnv`` built with
 ``model_ids="5021"``). RePo overrides only the robot's and the faucet's initial poses, the ground and
-arena, the camera pose and ``get_done``; everything else is ManiSkill2's own TurnFaucet (v0.4/v0.5,
-``mani_skill2/envs/misc/turn_faucet.py``; the two versions differ in no reward or reset detail),
-read there and kept here. ManiSkill3's ``TurnFaucet-v1`` is no help: it has a table, random models
+arena, the camera pose and ``get_done``; everything else is ManiSkill2's own TurnFaucet
+(``mani_skill2/envs/misc/turn_faucet.py`` of v0.4, whose ``reset(reconfigure=...)`` RePo's wrapper
+calls; v0.5 differs only in the random generator that draws the surface points), read there and
+kept here. ManiSkill3's ``TurnFaucet-v1`` is no help: it has a table, random models
 and poses, 100 Hz simulation and no dense reward.
 
 - Robot: Panda, base at (-0.615, 0, 0.05) as for the cubes, but reset to RePo's ``QPOS_HIGH``
@@ -45,7 +46,7 @@ and poses, 100 Hz simulation and no dense reward.
   several convex collision pieces per mesh file, the metadata's scale 0.18195 (from ManiSkill's
   ``info_faucet_train.json``), density 8000 (the metadata gives none), friction 1.0 static and
   dynamic and restitution 0 (ManiSkill2's scene defaults; ManiSkill3's default material is 0.3),
-  rendered grey ``hex2rgba("#AAAAAA")`` (gamma-corrected, about 0.402), metallic 1, roughness 0.4.
+  rendered grey ``hex2rgba("#AAAAAA")`` (gamma-corrected, about 0.41), metallic 1, roughness 0.4.
   Root at (0.1, 0, 0), unrotated, on every reset: RePo's pose replaces ManiSkill2's random xy in
   [-0.05, 0.05], random yaw in [-pi/12, pi/12] *and* its height, so the model's offset (0.0588 +
   0.01 clearance) is not applied and the bottom 6 cm of the model sit below the invisible ground
@@ -63,19 +64,20 @@ and poses, 100 Hz simulation and no dense reward.
 - Dense reward (ManiSkill2's, unnormalised, at most 10): 10 on success; otherwise
   ``1 - tanh(5 d) + 3 (1 - tanh(2 max(diff, 0))) + 5 t`` with ``d`` the smallest distance between
   256 points sampled on the switch link's collision surface and 256 on each finger's
-  (``panda_leftfinger``, ``panda_rightfinger``; the three samples are drawn once per episode with
-  the episode seed, in the links' frames, and moved with the links), ``diff = target - angle``,
-  and with ``delta = diff - previous diff``: ``t = -tanh(2 delta)`` while ``diff > 0``, else
-  ``t = tanh(2 delta)``. The previous diff starts at the reset's and is updated on every step
+  (``panda_leftfinger``, ``panda_rightfinger``; the three samples are drawn once per episode,
+  each seeded with the episode's seed, in the links' frames, and moved with the links),
+  ``diff = target - angle``, and with ``delta = diff - previous diff``: ``t = -tanh(2 delta)``
+  while ``diff > 0``, else ``t = tanh(2 delta)`` (so, as in ManiSkill2, a step that lands exactly
+  on the target, diff = 0, is charged for having turned towards it). The previous diff starts at the reset's and is updated on every step
   that is *not* a success: the success branch returns before updating it, as ManiSkill2's does.
   The contact bonus in ManiSkill2's source is commented out, so contacts play no part.
 - Camera, control, 500/20 Hz simulation, invisible ground, arena and 100-step episodes: as for the
   cubes (TurnFaucet's own ManiSkill2 camera, ``look_at((-0.4, 0, 0.3), (0, 0, 0.1))``, was replaced
   by RePo's pose, with the same field of view pi/2, near 0.01 and far 10).
 
-ManiSkill3's Panda finger collision shapes are those of its ``panda_v2.urdf``, sampled with the
-same rule; the state observations ManiSkill2 offered (joint axis, link position) are not kept,
-since the suite gives pixels only.
+The fingers' collision boxes in ManiSkill3's ``panda_v2.urdf`` are those of ManiSkill2's (compared
+line by line), so the finger surfaces sampled are the same shapes. The state observations
+ManiSkill2 offered (joint axis, link position, angle to go) are not kept: the suite gives pixels.
 """
 
 from __future__ import annotations
@@ -153,7 +155,9 @@ def finger_to_switch_distance(switch_points: np.ndarray, *finger_points: np.ndar
     return nearest
 
 
-def turn_faucet_reward(distance: float, angle_diff: float, last_angle_diff: float, success: bool) -> tuple[float, float]:
+def turn_faucet_reward(
+    distance: float, angle_diff: float, last_angle_diff: float, success: bool
+) -> tuple[float, float]:
     """ManiSkill2's TurnFaucet dense reward and the previous-diff to keep for the next step.
 
     ``distance``: fingers to switch; ``angle_diff``: target angle minus switch angle now;
@@ -166,6 +170,11 @@ def turn_faucet_reward(distance: float, angle_diff: float, last_angle_diff: floa
     delta = angle_diff - last_angle_diff
     turning = -np.tanh(delta * 2.0) if angle_diff > 0 else np.tanh(delta * 2.0)
     return float(reach + progress + 5.0 * turning), angle_diff
+
+
+def _surface_points(mesh: trimesh.Trimesh, seed: int) -> np.ndarray:
+    """ManiSkill2's sample of a link's collision surface: 256 points, seeded with the episode's seed."""
+    return trimesh.sample.sample_surface(mesh, SURFACE_POINTS, seed=seed)[0]
 
 
 # --------------------------------------------------------------------------------------------- #
@@ -397,10 +406,8 @@ class TurnFaucetRePo(RePoSceneMixin, BaseEnv):
             self.faucet.set_qpos(qpos[None])
             self.faucet.set_qvel(torch.zeros_like(qpos)[None])
             seed = int(self._episode_seed[0])
-            self._switch_points = trimesh.sample.sample_surface(self._switch_meshes[choice], SURFACE_POINTS, seed=seed)[0]
-            self._finger_points = [
-                trimesh.sample.sample_surface(mesh, SURFACE_POINTS, seed=seed)[0] for mesh in self._finger_meshes
-            ]
+            self._switch_points = _surface_points(self._switch_meshes[choice], seed)
+            self._finger_points = [_surface_points(mesh, seed) for mesh in self._finger_meshes]
             self._last_angle_diff = self.target_angle - self.switch_angle()
 
     def switch_angle(self) -> float:
@@ -432,4 +439,6 @@ class TurnFaucetRePo(RePoSceneMixin, BaseEnv):
         return self.compute_dense_reward(obs, action, info) / SUCCESS_REWARD
 
 
-TASK_CLASSES: dict[str, type[BaseEnv]] = {"PushCube": PushCubeRePo, "LiftCube": LiftCubeRePo, "TurnFaucet": TurnFaucetRePo}
+TASK_CLASSES: dict[str, type[BaseEnv]] = {
+    "PushCube": PushCubeRePo, "LiftCube": LiftCubeRePo, "TurnFaucet": TurnFaucetRePo,
+}

@@ -2,7 +2,8 @@
 
 A point moves in the unit square (its velocity is the action) and must reach the target at the
 centre. Each episode starts the point at least ``_START_DISTANCE`` from the target; the reward is
-dense, rising linearly from 0 at ``_REWARD_RADIUS`` to 1 on the target. Both are drawn as discs on a
+dense and smooth everywhere, rising linearly from 0 at ``_REWARD_RADIUS`` (beyond the square's
+corners) to 1 on the target, so a world model learns it from few samples. Both are drawn as discs on a
 dark background. A random policy scores little; a policy that steers to the target and stays there
 scores near ``time_limit / action_repeat``. It is not a benchmark of the paper.
 """
@@ -18,7 +19,7 @@ from .base import EnvSettings, Mode
 TASKS = ("reach",)
 
 _SPEED = 0.08
-_REWARD_RADIUS = 0.3
+_REWARD_RADIUS = 0.75
 _START_DISTANCE = 0.35
 _TARGET = np.array([0.5, 0.5])
 

@@ -14,6 +14,9 @@ from minco_cli.envs.options import EnvOptionError
 ensure_xdg_runtime_dir()
 pytest.importorskip("mani_skill", reason="mani-skill is not installed (pip install mani-skill sapien)")
 
+# SAPIEN on the CPU: a few seconds per environment; run by `make test-slow` (and CI)
+pytestmark = pytest.mark.slow
+
 REPO_EPISODE_STEPS = 100
 
 

@@ -14,6 +14,7 @@ from minco_cli.runner.api import ExitCode, status_rows
 pytest.importorskip("ray")
 
 
+@pytest.mark.slow
 def test_ray_backend_runs_the_same_jobs_into_the_same_layout(write_recipe, tmp_path: Path) -> None:
     recipe = write_recipe(toy_recipe(seeds=1, extra="resources: {max_attempts: 1}\n"))
     local, ray = tmp_path / "local", tmp_path / "ray"
