@@ -22,14 +22,17 @@ from minco_cli.envs import EnvSettings, make_env
 from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.run import train
 
-# Reduced config: short episodes, small batches, few gradient steps. Everything else is the preset.
+# Reduced config: short episodes, small batches, half-width convolutions with a larger model
+# learning rate, few gradient steps. Everything else is the preset.
 OVERRIDES: dict[str, object] = {
     "env.time_limit": 100,
+    "network.cnn_depth": 16,
+    "optim.model_lr": 1e-3,
     "schedule.total_env_steps": 12_000,
     "schedule.prefill_env_steps": 2_000,
     "schedule.train_every_env_steps": 50,
     "schedule.train_steps": 5,
-    "schedule.batch_size": 12,
+    "schedule.batch_size": 16,
     "schedule.sequence_length": 16,
     "schedule.eval_every_env_steps": 2_000,
     "schedule.eval_episodes": 5,

@@ -53,8 +53,8 @@ class ToyReach:
 
     def render(self) -> np.ndarray:
         frame = np.full((3, self._size, self._size), 20, dtype=np.uint8)
-        radius = 0.08
-        for centre, colour in ((_TARGET, (40, 220, 40)), (self._position, (230, 60, 60))):
+        # a large agent disc: small objects take a pixel world model many updates to notice
+        for centre, colour, radius in ((_TARGET, (40, 220, 40), 0.06), (self._position, (230, 60, 60), 0.15)):
             inside = (self._xs - centre[0]) ** 2 + (self._ys - centre[1]) ** 2 < radius**2
             for channel, value in enumerate(colour):
                 frame[channel][inside] = value

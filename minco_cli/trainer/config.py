@@ -32,6 +32,7 @@ class _Section(BaseModel):
 class NetworkConfig(_Section):
     """Sizes from Appendix C (Dreamer's architecture)."""
 
+    cnn_depth: int = Field(32, description="encoder channels depth x 1/2/4/8, decoder 4/2/1 (paper: 32)")
     embedding_size: int = Field(1024, description="encoder output; 1024 for 64x64 inputs")
     belief_size: int = Field(200, description="GRU deterministic state")
     state_size: int = Field(30, description="Gaussian stochastic state")

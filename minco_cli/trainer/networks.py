@@ -13,21 +13,19 @@ from torch import nn
 from torch.distributions import Independent, Normal, TanhTransform, TransformedDistribution
 from torch.nn import functional as F
 
-_CONV_CHANNELS = (32, 64, 128, 256)
-
-
 class Encoder(nn.Module):
-    """4 conv layers (32/64/128/256 channels, kernel 4, stride 2, ReLU): 64x64x3 -> 1024-d.
+    """4 conv layers (``depth`` x 1/2/4/8 channels, kernel 4, stride 2, ReLU): 64x64x3 -> features.
 
-    A linear layer maps the 1024 conv features to ``embedding_size`` only when it differs
-    (as in the authors' code), so the paper's setting has no extra layer.
+    The paper's depth 32 gives 32/64/128/256 channels and 1024 features. A linear layer maps the
+    conv features to ``embedding_size`` only when they differ (as in the authors' code), so the
+    paper's setting has no extra layer.
     """
 
-    def __init__(self, embedding_size: int = 1024, image_size: int = 64) -> None:
+    def __init__(self, embedding_size: int = 1024, image_size: int = 64, depth: int = 32) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         in_channels = 3
-        for channels in _CONV_CHANNELS:
+        for channels in (depth, 2 * depth, 4 * depth, 8 * depth):
             layers += [nn.Conv2d(in_channels, channels, kernel_size=4, stride=2), nn.ReLU()]
             in_channels = channels
         self.convs = nn.Sequential(*layers, nn.Flatten())
@@ -45,22 +43,24 @@ class Encoder(nn.Module):
 class Decoder(nn.Module):
     """Dreamer's transposed-conv decoder: latent (belief, state) -> mean image (3, 64, 64).
 
+    Channels 128/64/32 at the paper's depth 32.
+
     Used as the reconstruction model (Dreamer) and as the probe decoder (trained on detached
     latents for visualisation only).
     """
 
-    def __init__(self, latent_size: int, embedding_size: int = 1024) -> None:
+    def __init__(self, latent_size: int, embedding_size: int = 1024, depth: int = 32) -> None:
         super().__init__()
         self.embedding_size = embedding_size
         self.project = nn.Linear(latent_size, embedding_size)
         self.deconvs = nn.Sequential(
-            nn.ConvTranspose2d(embedding_size, 128, kernel_size=5, stride=2),
+            nn.ConvTranspose2d(embedding_size, 4 * depth, kernel_size=5, stride=2),
             nn.ReLU(),
-            nn.ConvTranspose2d(128, 64, kernel_size=5, stride=2),
+            nn.ConvTranspose2d(4 * depth, 2 * depth, kernel_size=5, stride=2),
             nn.ReLU(),
-            nn.ConvTranspose2d(64, 32, kernel_size=6, stride=2),
+            nn.ConvTranspose2d(2 * depth, depth, kernel_size=6, stride=2),
             nn.ReLU(),
-            nn.ConvTranspose2d(32, 3, kernel_size=6, stride=2),
+            nn.ConvTranspose2d(depth, 3, kernel_size=6, stride=2),
         )
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:

@@ -99,6 +99,8 @@ class _Run:
         self.loop = LoopState(**checkpoint["loop"])
         self.session_start = time.monotonic()
         torch.set_rng_state(checkpoint["torch_rng"])
+        if checkpoint["cuda_rng"] is not None and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(checkpoint["cuda_rng"])
         self.rng.bit_generator.state = checkpoint["numpy_rng"]
         self.env.load_state_dict(checkpoint["env"])
         self.eval_env.load_state_dict(checkpoint["eval_env"])
@@ -113,6 +115,7 @@ class _Run:
             "replay": self.replay.state_dict(),
             "loop": {**asdict(self.loop), "wall_time": self.wall_time()},
             "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
             "numpy_rng": self.rng.bit_generator.state,
             "env": self.env.state_dict(),
             "eval_env": self.eval_env.state_dict(),

@@ -49,13 +49,13 @@ class WorldModel(nn.Module):
         super().__init__()
         self.config = config
         network = config.network
-        self.encoder = Encoder(network.embedding_size, config.env.image_size)
+        self.encoder = Encoder(network.embedding_size, config.env.image_size, network.cnn_depth)
         self.rssm = RSSM(action_dim, network.embedding_size, network.belief_size, network.state_size, network.hidden_size, network.min_std)
         latent_size = self.rssm.latent_size
         self.reward_head = ScalarHead(latent_size, network.hidden_size)
         representation = config.loss.representation
         needs_decoder = representation == "reconstruction" or config.loss.probe_decoder
-        self.decoder = Decoder(latent_size, network.embedding_size) if needs_decoder else None
+        self.decoder = Decoder(latent_size, network.embedding_size, network.cnn_depth) if needs_decoder else None
         self.predictor = SimSiamPredictor(network.embedding_size, network.predictor_hidden) if representation == "simsiam" else None
         self.inverse_dynamics = (
             InverseDynamics(network.embedding_size, action_dim, network.inverse_hidden)

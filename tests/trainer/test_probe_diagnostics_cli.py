@@ -23,6 +23,7 @@ def test_gradient_cosine_by_hand():
     assert encoder_gradient_cosine(kl_term, aligned, [weight]) == pytest.approx(1.0)
     assert encoder_gradient_cosine(kl_term, opposed, [weight]) == pytest.approx(-1.0)
     assert encoder_gradient_cosine(kl_term, orthogonal, [weight]) == pytest.approx(0.0)
+    assert encoder_gradient_cosine(kl_term, (weight * 0.0).sum(), [weight]) is None  # undefined angle
 
 
 def test_probe_reconstructions_come_from_the_checkpoint(tiny_config, tmp_path):
