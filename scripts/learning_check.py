@@ -23,11 +23,14 @@ from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.run import train
 
 # Reduced config: short episodes, small batches, half-width convolutions with a larger model
-# learning rate, few gradient steps. Everything else is the preset.
+# learning rate, few gradient steps, and a larger action-entropy bonus (with the paper's 3e-4 the
+# actor saturates into a corner before the small world model is any good, and never explores
+# again). Everything else is the preset.
 OVERRIDES: dict[str, object] = {
     "env.time_limit": 100,
     "network.cnn_depth": 16,
     "optim.model_lr": 1e-3,
+    "behavior.action_entropy_scale": 0.01,
     "schedule.total_env_steps": 12_000,
     "schedule.prefill_env_steps": 2_000,
     "schedule.train_every_env_steps": 50,
