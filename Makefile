@@ -42,6 +42,7 @@ learning-check: setup
 bench: setup
 	$(MINCO) bench envs
 	$(MINCO) bench runner
+	$(MINCO) bench trainer
 
 clean:
 	rm -rf $(VENV) .pytest_cache

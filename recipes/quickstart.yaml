@@ -1,7 +1,8 @@
 # Quickstart: MInCo vs Dreamer on distracted cartpole swing-up, with the shared natural clips.
-# 2 methods x 1 task x 2 seeds = 4 jobs; with 2 workers on 2 CPU cores they should finish in
-# at most 15 minutes (measured: 4,000 steps took 5 min 46 s for all 4 jobs; 6,000 take about 9). The budget below is far from the paper's (1M steps): it shows the pipeline
-# end to end, not the paper's returns. `minco run` (no argument) runs this recipe.
+# 2 methods x 1 task x 2 seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in at most
+# 15 minutes (measured: 4,000 steps took 5 min 46 s for all 4 jobs; 6,000 take about 9). The
+# budget is far from the paper's (1M steps): it shows the pipeline end to end, not the paper's
+# returns. `minco run` (no argument) runs this recipe.
 name: quickstart
 description: MInCo vs Dreamer on Distracted DMC cartpole-swingup, reduced budget (about 9 min on 2 CPU cores)
 methods: [minco, dreamer]
