@@ -158,8 +158,10 @@ def to_rich(table: GridTable) -> Table:
     )
     rich_table.add_column(rich_escape(table.row_header), style="bold")
     for group in table.groups:
-        for column in group.columns:
-            header = f"{group.label}\n{column}" if group.label else column
+        for position, column in enumerate(group.columns):
+            # the group's name heads its first column only, so a group reads as one block
+            group_line = group.label if position == 0 else ""
+            header = f"{group_line}\n{column}" if group.label else column
             rich_table.add_column(rich_escape(header), justify="right")
     for label, cells in table.rows:
         rich_table.add_row(rich_escape(label), *(format_cell(cell, TERMINAL_STYLE) for cell in cells))
