@@ -36,13 +36,16 @@ def train_command(
     task: Annotated[str, typer.Option(help="task id, e.g. dmc_distracted:walker-walk (see `minco envs list`)")] = "toy:reach",
     method: Annotated[str, typer.Option(help="method preset (see `minco presets`)")] = "minco",
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
-    run_dir: Annotated[Path, typer.Option(help="run directory; an existing one is resumed")] = Path("results/single/run"),
+    run_dir: Annotated[
+        Path | None, typer.Option(help="run directory, resumed if it holds a checkpoint (default: results/train/METHOD/TASK/seedS)")
+    ] = None,
     set_: Annotated[list[str], typer.Option("--set", help="override a setting, KEY=VALUE (repeatable), e.g. --set kl.a=8e-6")] = [],
 ) -> None:
     """Train one agent in RUN_DIR (resuming it if it holds a checkpoint) and print its summary."""
     try:
         config = resolve_config(method, task, seed, parse_assignments(set_))
-        summary = _train_with_progress(config, run_dir)
+        default_dir = Path("results") / "train" / method / task.replace(":", "_") / f"seed{seed}"
+        summary = _train_with_progress(config, run_dir or default_dir)
     except (ConfigError, TrainingError) as error:
         console.print(f"[red]error:[/red] {error}")
         raise typer.Exit(2 if isinstance(error, ConfigError) else 1) from None
