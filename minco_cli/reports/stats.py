@@ -25,18 +25,19 @@ CONFIDENCE = 0.95
 DEFAULT_BOOTSTRAP_REPS = 2000
 # Per-env-step reward bound of each task, the factor from episode length to the best return.
 # dm-control rewards lie in [0, 1]. ManiSkill: RePo's dense rewards (ported by the benchmarks
-# issue): reaching (<= 1) + 0.5 * gripping + 5 * pushing or lifting, i.e. at most 6.5.
+# issue): reaching (<= 1) + 0.5 * gripping + 5 * pushing or lifting, i.e. at most 6.5;
+# TurnFaucet's (ManiSkill2's): 10 on success, else at most 1 + 3 + 5.
 _DMC_STEP_BOUND = 1.0
-_MANISKILL_STEP_BOUNDS = {"PushCube": 6.5, "LiftCube": 6.5}
+_MANISKILL_STEP_BOUNDS = {"PushCube": 6.5, "LiftCube": 6.5, "TurnFaucet": 10.0}
 _DEFAULT_EPISODE_STEPS = {"dmc": 1000, "dmc_distracted": 1000, "maniskill": 100}
 # RePo's ManiSkill tasks end every episode after 100 steps, whatever the wrapper's time limit.
 _MANISKILL_EPISODE_STEPS = 100
 NORMALISATION_NOTE = (
     "normalised score = final return / best possible episode return: DMC return / 1000 (reward <= 1 "
     "per env step, 1000-step episodes; generally / env.time_limit); ManiSkill PushCube and LiftCube "
-    "return / (6.5 x 100 steps), RePo's dense-reward bound and episode length. Other tasks "
-    "(ManiSkill TurnFaucet, whose reward is ManiSkill's own, with no bound known here; toy) have no "
-    "normalisation and are left out of aggregates."
+    "return / (6.5 x 100 steps), RePo's dense-reward bound and episode length, TurnFaucet return / "
+    "(10 x 100 steps), ManiSkill2's success reward. Other tasks (toy) have no normalisation and are "
+    "left out of aggregates."
 )
 
 

@@ -17,7 +17,7 @@ def test_max_episode_return_per_suite() -> None:
     assert max_episode_return("dmc_distracted:cheetah-run", {"env": {"time_limit": 500}}) == 500.0
     assert max_episode_return("maniskill:PushCube", {}) == pytest.approx(650.0)
     assert max_episode_return("maniskill:LiftCube", {"env": {"time_limit": 1000}}) == pytest.approx(650.0)
-    assert max_episode_return("maniskill:TurnFaucet", {}) is None
+    assert max_episode_return("maniskill:TurnFaucet", {}) == pytest.approx(1000.0)
     assert max_episode_return("toy:reach", {}) is None
 
 
