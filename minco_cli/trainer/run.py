@@ -155,41 +155,37 @@ class _Run:
         target = self.config.schedule.prefill_env_steps // self.repeat
         stored = 0
         while stored < target:
-            frame, _ = self.env.reset(seed=derive_seed(self.config.seed, _TRAIN_STREAM, self.loop.episode_index))
-            self.loop.episode_index += 1
-            episode_return, length, done = 0.0, 0, False
-            while not done:
-                action = self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
-                next_frame, reward, terminated, truncated, _ = self.env.step(action)
-                self.replay.add(frame, action, reward, is_last=False)
-                frame, done = next_frame, terminated or truncated
-                episode_return += reward
-                length += 1
-            stored += length
-            self.replay.add(frame, np.zeros(self.action_dim, np.float32), 0.0, is_last=True)
-            self.log("episode", phase="prefill", length=length, **{"return": episode_return})
+            stored += self.play_episode(prefill=True)
         self.loop.prefilled = True
         self.checkpoint()
 
-    def run_episode(self) -> None:
-        """One training episode, training and evaluating whenever they fall due."""
+    def play_episode(self, prefill: bool) -> int:
+        """One episode of the training environment into the replay; returns its length.
+
+        The prefill acts at random; afterwards the policy explores, and training and evaluation
+        happen whenever they fall due, as in the authors' loop.
+        """
         loop = self.loop
         frame, _ = self.env.reset(seed=derive_seed(self.config.seed, _TRAIN_STREAM, loop.episode_index))
         loop.episode_index += 1
         policy_state = self.agent.initial_policy_state()
         episode_return, length, done = 0.0, 0, False
-        while not done and loop.agent_step < self.total_agent_steps:
-            self.train_and_evaluate_if_due()
-            action, policy_state = self.agent.act(frame, policy_state, explore=True)
+        while not done and (prefill or loop.agent_step < self.total_agent_steps):
+            if prefill:
+                action = self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
+            else:
+                self.train_and_evaluate_if_due()
+                action, policy_state = self.agent.act(frame, policy_state, explore=True)
+                loop.agent_step += 1
             next_frame, reward, terminated, truncated, _ = self.env.step(action)
             self.replay.add(frame, action, reward, is_last=False)
             frame, done = next_frame, terminated or truncated
             episode_return += reward
             length += 1
-            loop.agent_step += 1
         # a budget that ends mid-episode ends the stored episode there too
         self.replay.add(frame, np.zeros(self.action_dim, np.float32), 0.0, is_last=True)
-        self.log("episode", phase="train", length=length, **{"return": episode_return})
+        self.log("episode", phase="prefill" if prefill else "train", length=length, **{"return": episode_return})
+        return length
 
     def train_and_evaluate_if_due(self) -> None:
         loop = self.loop
@@ -252,7 +248,7 @@ class _Run:
         if not resumed:
             self.loop.next_checkpoint = checkpoint_every
         while self.loop.agent_step < self.total_agent_steps:
-            self.run_episode()
+            self.play_episode(prefill=False)
             if self.loop.agent_step >= self.loop.next_checkpoint:
                 self.loop.next_checkpoint += checkpoint_every
                 self.checkpoint()
