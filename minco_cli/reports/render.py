@@ -8,6 +8,7 @@ missing-cell mark. CSV is long (one line per cell) so that any CSV reader gets t
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from collections.abc import Callable, Sequence
@@ -90,14 +91,11 @@ TERMINAL_STYLE = CellStyle(
     partial="†",
     seeds=lambda count: f" ({count})",
 )
-MARKDOWN_STYLE = CellStyle(
+# markdown shows the same marks as the terminal; only escaping and bold differ
+MARKDOWN_STYLE = dataclasses.replace(
+    TERMINAL_STYLE,
     escape=lambda text: text.replace("|", "\\|"),
     bold=lambda text: f"**{text}**",
-    plus_minus=" ± ",
-    missing="—",
-    approximate="~",
-    partial="†",
-    seeds=lambda count: f" ({count})",
 )
 LATEX_STYLE = CellStyle(
     escape=latex_escape,
