@@ -39,9 +39,10 @@ missing_base_packages() {
 }
 
 if ! grep -q '^VERSION_CODENAME=bookworm' /etc/os-release 2>/dev/null; then
-  echo "install-system-deps: this script targets Debian bookworm; install the equivalents of" \
+  # not fatal: on other systems the user installs the equivalents (and skips the ManiSkill part)
+  echo "install-system-deps: WARNING: this script targets Debian bookworm; install the equivalents of" \
        "${BASE_PACKAGES[*]} and a Mesa >= ${MIN_LAVAPIPE_MAJOR} mesa-vulkan-drivers yourself." >&2
-  exit 1
+  exit 0
 fi
 
 mapfile -t MISSING < <(missing_base_packages)
@@ -51,8 +52,19 @@ if [ "${#MISSING[@]}" -eq 0 ] && lavapipe_is_new_enough; then
 fi
 
 export DEBIAN_FRONTEND=noninteractive
+# the machine's own Debian mirror, as its apt sources name it (one-line or deb822 format)
+debian_mirror() {
+  grep -rhoE '(deb|URIs:)[[:space:]]+[^[:space:]]+/debian/?([[:space:]]|$)' /etc/apt/sources.list /etc/apt/sources.list.d/ 2>/dev/null \
+    | awk '{print $2}' | head -n 1
+}
+
 if [ ! -f "$BACKPORTS_LIST" ] && ! grep -rqs 'bookworm-backports' /etc/apt/sources.list /etc/apt/sources.list.d/; then
-  echo "deb http://deb.debian.org/debian bookworm-backports main" | $SUDO tee "$BACKPORTS_LIST" >/dev/null
+  MIRROR="$(debian_mirror)"
+  if [ -z "$MIRROR" ]; then
+    echo "install-system-deps: found no Debian mirror in the apt sources; add bookworm-backports yourself" >&2
+    exit 1
+  fi
+  echo "deb ${MIRROR%/} bookworm-backports main" | $SUDO tee "$BACKPORTS_LIST" >/dev/null
 fi
 $SUDO apt-get update -qq
 if [ "${#MISSING[@]}" -gt 0 ]; then
