@@ -48,3 +48,22 @@ def test_the_real_trainer_runs_through_the_queue(write_recipe, tmp_path: Path) -
     assert (run_dir / "metrics.csv").exists() and (run_dir / "job.json").exists()
     again = run_recipe(recipe, RunOptions(results=results, live=False), Console(file=io.StringIO()))
     assert again.enqueued.done == [row.hash]
+
+
+@pytest.mark.skipif(not hasattr(trainer, "train"), reason="the trainer has no train() yet")
+def test_recipe_to_table_and_plots_end_to_end(write_recipe, tmp_path: Path) -> None:
+    """What `make quickstart` does, on the toy task: run the grid, then the table and the figures."""
+    from minco_cli.reports import PlotKind, TableFormat, plot_report, render_text, table_report
+
+    results = tmp_path / "results"
+    two_methods = TINY.replace("methods: [minco]", "methods: [minco, dreamer]").replace("seeds: [0]", "seeds: [0, 1]")
+    two_methods = two_methods.replace("resources: {workers: 1, max_attempts: 1}", "resources: {workers: 2, max_attempts: 1}")
+    result = run_recipe(write_recipe(two_methods), RunOptions(results=results, live=False), Console(file=io.StringIO()))
+    assert result.exit_code == ExitCode.OK
+    markdown = render_text(table_report(results, bootstrap_reps=200).tables, TableFormat.markdown)
+    reach_row = next(line for line in markdown.splitlines() if line.startswith("| reach"))
+    assert reach_row.count("(2)") == 2  # both methods, two seeds each
+    curves = plot_report(results, PlotKind.curves, tmp_path / "plots")
+    probe = plot_report(results, PlotKind.probe, tmp_path / "plots", frames=4)
+    written = {path.suffix for path in curves.outcome.paths + probe.outcome.paths}
+    assert {".png", ".pdf", ".gif"} <= written
