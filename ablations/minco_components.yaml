@@ -17,7 +17,8 @@ tasks:
 seeds: 5
 videos:
   train: data/kinetics400/driving_car/train
-  eval: data/kinetics400/driving_car/eval
+  # eval: data/kinetics400/driving_car/eval   # held-out clips: a departure from the paper,
+  #   whose evaluation env sees a copy of the training video source
 budget:
   total_env_steps: 1000000
 overrides:
