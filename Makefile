@@ -10,7 +10,7 @@ MINCO := $(VENV)/bin/minco
 STAMP := $(VENV)/.minco-installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test test-slow test-all quickstart learning-check bench clean
+.PHONY: setup test test-slow test-all quickstart learning-check learning-check-minco bench clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,11 @@ quickstart: setup
 
 learning-check: setup
 	$(PY) scripts/learning_check.py
+
+# MInCo's paper schedule keeps beta near 1e-5 for this short a run: compress it (and skip the probe)
+learning-check-minco: setup
+	$(PY) scripts/learning_check.py --method minco --set kl.a=8e-4 --set kl.b=4 --set kl.c=0.1 \
+		--set loss.probe_decoder=false --set schedule.total_env_steps=20000
 
 bench: setup
 	$(MINCO) bench envs
