@@ -16,6 +16,7 @@ import torch
 
 from .agent import Agent
 from .presets import resolve_config
+from .run import resolve_device
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,7 @@ def time_trainer(
     action_dim: int = 6,
 ) -> list[TrainerTiming]:
     """Time ``steps`` gradient steps (after one warm-up) and 50 actions of each method."""
-    torch_device = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
+    torch_device = resolve_device(device)
     rng = np.random.default_rng(0)
     arrays = {
         "frames": rng.integers(0, 256, (sequence_length, batch_size, 3, 64, 64), dtype=np.uint8),

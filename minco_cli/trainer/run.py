@@ -32,7 +32,7 @@ from .config import ConfigError, RunConfig, config_from_dict, total_frames
 from .errors import TrainingError
 from .replay import SequenceReplay
 
-__all__ = ["TrainingError", "train", "derive_seed"]
+__all__ = ["TrainingError", "derive_seed", "load_run_config", "resolve_device", "train"]
 
 ProgressCallback = Callable[[dict[str, Any]], None]
 
@@ -68,7 +68,7 @@ class _Run:
         self.repeat = config.env.action_repeat
         schedule = config.schedule
         self.total_agent_steps = schedule.total_env_steps // self.repeat
-        self.device = _device(config.device)
+        self.device = resolve_device(config.device)
         if config.threads:
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
@@ -327,7 +327,8 @@ def _changed_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
     return [] if old == new else [prefix.rstrip(".")]
 
 
-def _device(name: str) -> torch.device:
+def resolve_device(name: str) -> torch.device:
+    """``auto`` (CUDA when torch sees a GPU, else CPU), ``cpu`` or ``cuda``."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():

@@ -63,3 +63,16 @@ def test_cli_bad_input_exits_2_with_the_setting_named(args, message):
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 2
     assert message in " ".join(result.output.split())
+
+
+def test_bench_trainer_projects_hours_and_prints_a_row_per_method():
+    from minco_cli.trainer.bench import TrainerTiming
+
+    timing = TrainerTiming("minco", 50, 50, seconds_per_gradient_step=1.0, seconds_per_action=0.0072, device="cpu")
+    # 100,000 gradient steps + 500,000 actions
+    assert timing.hours_per_million_env_steps() == pytest.approx((100_000 * 1.0 + 500_000 * 0.0072) / 3600)
+    result = CliRunner().invoke(
+        app, ["bench", "trainer", "--method", "repo", "--method", "dreamer", "--batch-size", "2", "--sequence-length", "4", "--steps", "1"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "repo" in result.output and "dreamer" in result.output and "x repo" in result.output
