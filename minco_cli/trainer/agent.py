@@ -32,7 +32,7 @@ class Agent(nn.Module):
         self.config = config
         self.action_dim = action_dim
         self.device = device
-        self.world_model = WorldModel(config, action_dim)
+        self.world_model = WorldModel.from_config(config, action_dim)
         self.behavior = ActorCritic(self.world_model.rssm.latent_size, config.network.hidden_size, action_dim, config.behavior)
         self.to(device)
         optim = config.optim

@@ -15,7 +15,7 @@ from torch import nn
 
 from . import losses as L
 from .augment import random_shift
-from .config import RunConfig
+from .config import AugmentationConfig, KLConfig, LossConfig, NetworkConfig, RunConfig
 from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, init_log_beta
 from .rssm import RSSM, Rollout
 
@@ -45,24 +45,35 @@ def preprocess(frames: torch.Tensor) -> torch.Tensor:
 
 
 class WorldModel(nn.Module):
-    def __init__(self, config: RunConfig, action_dim: int) -> None:
+    def __init__(
+        self,
+        network: NetworkConfig,
+        augmentation: AugmentationConfig,
+        kl: KLConfig,
+        loss: LossConfig,
+        image_size: int,
+        action_dim: int,
+    ) -> None:
         super().__init__()
-        self.config = config
-        network = config.network
-        self.encoder = Encoder(network.embedding_size, config.env.image_size, network.cnn_depth)
+        self.augmentation = augmentation
+        self.kl_settings = kl
+        self.loss_settings = loss
+        self.encoder = Encoder(network.embedding_size, image_size, network.cnn_depth)
         self.rssm = RSSM(action_dim, network.embedding_size, network.belief_size, network.state_size, network.hidden_size, network.min_std)
         latent_size = self.rssm.latent_size
         self.reward_head = ScalarHead(latent_size, network.hidden_size)
-        representation = config.loss.representation
-        needs_decoder = representation == "reconstruction" or config.loss.probe_decoder
+        needs_decoder = loss.representation == "reconstruction" or loss.probe_decoder
         self.decoder = Decoder(latent_size, network.embedding_size, network.cnn_depth) if needs_decoder else None
-        self.predictor = SimSiamPredictor(network.embedding_size, network.predictor_hidden) if representation == "simsiam" else None
+        self.predictor = SimSiamPredictor(network.embedding_size, network.predictor_hidden) if loss.representation == "simsiam" else None
         self.inverse_dynamics = (
-            InverseDynamics(network.embedding_size, action_dim, network.inverse_hidden)
-            if config.loss.inverse_dynamics == "cross"
-            else None
+            InverseDynamics(network.embedding_size, action_dim, network.inverse_hidden) if loss.inverse_dynamics == "cross" else None
         )
-        self.log_beta = init_log_beta(config.kl.init_beta) if config.kl.schedule == "dual" else None
+        self.log_beta = init_log_beta(kl.init_beta) if kl.schedule == "dual" else None
+
+    @classmethod
+    def from_config(cls, config: RunConfig, action_dim: int) -> WorldModel:
+        """The world model a run config describes."""
+        return cls(config.network, config.augmentation, config.kl, config.loss, config.env.image_size, action_dim)
 
     def model_parameters(self) -> list[nn.Parameter]:
         """Everything the model optimiser trains (all but RePo's dual variable)."""
@@ -71,13 +82,13 @@ class WorldModel(nn.Module):
     def views(self, frames: torch.Tensor) -> list[torch.Tensor]:
         """One unshifted view, or two independently shifted views of the same sequences."""
         images = preprocess(frames)
-        augmentation = self.config.augmentation
+        augmentation = self.augmentation
         if augmentation.views == 1:
             return [images]
         return [random_shift(images, augmentation.max_shift, augmentation.shift_per) for _ in range(2)]
 
     def kl_weight(self, agent_step: int) -> float:
-        kl = self.config.kl
+        kl = self.kl_settings
         if kl.schedule == "tvd":
             return L.tvd_kl_weight(agent_step, kl.a, kl.b, kl.c)
         if kl.schedule == "constant":
@@ -87,24 +98,24 @@ class WorldModel(nn.Module):
 
     def losses(self, batch: Batch, agent_step: int) -> WorldModelOutput:
         """All active world-model loss terms for one batch (unweighted by scales)."""
-        config = self.config
+        kl, loss = self.kl_settings, self.loss_settings
         views = self.views(batch.frames)
         embeddings = [self.encoder(view) for view in views]
         # a_t leads from frame t to frame t+1; a_t is a dummy when frame t ends its episode
         actions = batch.actions[:-1]
         transition_mask = 1.0 - batch.is_last[:-1]
-        filtered_views = embeddings if config.loss.rssm_views == "both" else embeddings[:1]
+        filtered_views = embeddings if loss.rssm_views == "both" else embeddings[:1]
         rollouts = [self.rssm.observe(embedding[1:], actions) for embedding in filtered_views]
         rollout = rollouts[0]
 
-        kl_terms = [L.balanced_kl(r.posterior, r.prior, config.kl.balance_ratio, config.kl.free_nats) for r in rollouts]
+        kl_terms = [L.balanced_kl(r.posterior, r.prior, kl.balance_ratio, kl.free_nats) for r in rollouts]
         kl_loss = torch.stack([term[0] for term in kl_terms]).mean()
         kl_value = torch.stack([term[1] for term in kl_terms]).mean()
         dual_loss = None
         kl_weight = self.kl_weight(agent_step)
-        if config.kl.schedule == "dual":
+        if kl.schedule == "dual":
             assert self.log_beta is not None
-            weighted_kl, dual_loss = L.dual_kl_losses(kl_loss, self.log_beta, config.kl.target_kl)
+            weighted_kl, dual_loss = L.dual_kl_losses(kl_loss, self.log_beta, kl.target_kl)
         else:
             weighted_kl = kl_weight * kl_loss
 
@@ -116,7 +127,7 @@ class WorldModel(nn.Module):
         if self.predictor is not None:
             terms["simsiam"] = L.simsiam_loss(self.predictor(embeddings[0]), self.predictor(embeddings[1]), embeddings[0], embeddings[1])
         if self.decoder is not None:
-            if config.loss.representation == "reconstruction":
+            if loss.representation == "reconstruction":
                 terms["reconstruction"] = L.reconstruction_loss(self.decoder(rollout.latent), views[0][1:])
             else:
                 terms["probe"] = L.reconstruction_loss(self.decoder(rollout.latent.detach()), views[0][1:])
@@ -128,7 +139,7 @@ class WorldModel(nn.Module):
         """-J_c-inv (Eq. 14-15): predict a_t from (view 1 at t, view 2 at t+1) and (view 2 at t, view 1 at t+1)."""
         assert self.inverse_dynamics is not None
         first, second = embeddings
-        likelihood = self.config.loss.inverse_likelihood
+        likelihood = self.loss_settings.inverse_likelihood
         directions = [(first[:-1], second[1:]), (second[:-1], first[1:])]
         return 0.5 * sum(
             L.inverse_dynamics_nll(*self.inverse_dynamics(now, after), actions, mask, likelihood) for now, after in directions

@@ -21,7 +21,7 @@ from minco_cli.trainer.world_model import WorldModel, weighted_total
 )
 def test_each_method_has_exactly_its_terms(tiny_config, make_batch, method, terms):
     config = tiny_config(method)
-    model = WorldModel(config, action_dim=2)
+    model = WorldModel.from_config(config, action_dim=2)
     output = model.losses(make_batch(), agent_step=0)
     assert set(output.losses) == terms == set(config.active_losses())
     assert torch.isfinite(weighted_total(output.losses, config.loss.scales))
@@ -33,7 +33,7 @@ def test_a_term_without_scale_is_refused():
 
 
 def test_probe_gradients_never_reach_encoder_or_rssm(tiny_config, make_batch):
-    model = WorldModel(tiny_config("minco"), action_dim=2)
+    model = WorldModel.from_config(tiny_config("minco"), action_dim=2)
     output = model.losses(make_batch(), agent_step=0)
     output.losses["probe"].backward()
     upstream = list(model.encoder.parameters()) + list(model.rssm.parameters())
@@ -42,7 +42,7 @@ def test_probe_gradients_never_reach_encoder_or_rssm(tiny_config, make_batch):
 
 
 def test_reconstruction_gradients_do_reach_encoder(tiny_config, make_batch):
-    model = WorldModel(tiny_config("dreamer"), action_dim=2)
+    model = WorldModel.from_config(tiny_config("dreamer"), action_dim=2)
     model.losses(make_batch(), agent_step=0).losses["reconstruction"].backward()
     assert any(p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in model.encoder.parameters())
 
@@ -58,7 +58,7 @@ class RecordingInverse(torch.nn.Module):
 
 
 def test_cross_inverse_dynamics_pairs_views_across_time(tiny_config):
-    model = WorldModel(tiny_config("minco"), action_dim=2)
+    model = WorldModel.from_config(tiny_config("minco"), action_dim=2)
     recorder = RecordingInverse()
     model.inverse_dynamics = recorder
     first, second = torch.randn(5, 3, 7), torch.randn(5, 3, 7)
@@ -69,7 +69,7 @@ def test_cross_inverse_dynamics_pairs_views_across_time(tiny_config):
 
 
 def test_terminal_transitions_are_masked_in_inverse_dynamics(tiny_config):
-    model = WorldModel(tiny_config("minco", **{"loss.inverse_likelihood": "squared"}), action_dim=2)
+    model = WorldModel.from_config(tiny_config("minco", **{"loss.inverse_likelihood": "squared"}), action_dim=2)
     model.inverse_dynamics = RecordingInverse()  # predicts zeros
     actions = torch.ones(4, 3, 2)
     mask = torch.ones(4, 3)
@@ -100,7 +100,7 @@ def test_timestep_shift_is_shared_by_sequences_and_varies_in_time():
 
 
 def test_two_views_differ_and_each_keeps_one_shift_along_time(tiny_config):
-    model = WorldModel(tiny_config("minco", **{"augmentation.max_shift": 0.2}), action_dim=2)
+    model = WorldModel.from_config(tiny_config("minco", **{"augmentation.max_shift": 0.2}), action_dim=2)
     frames = torch.randint(0, 256, (1, 2, 3, 64, 64), dtype=torch.uint8).expand(5, 2, 3, 64, 64)
     first, second = model.views(frames)
     assert not torch.allclose(first, second)
@@ -109,8 +109,8 @@ def test_two_views_differ_and_each_keeps_one_shift_along_time(tiny_config):
 
 
 def test_rssm_views_first_filters_only_view_one(tiny_config, make_batch):
-    both = WorldModel(tiny_config("minco"), action_dim=2)
-    first_only = WorldModel(tiny_config("minco", **{"loss.rssm_views": "first"}), action_dim=2)
+    both = WorldModel.from_config(tiny_config("minco"), action_dim=2)
+    first_only = WorldModel.from_config(tiny_config("minco", **{"loss.rssm_views": "first"}), action_dim=2)
     calls = []
     for model in (both, first_only):
         original = model.rssm.observe
