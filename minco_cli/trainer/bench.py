@@ -46,7 +46,7 @@ def time_trainer(
     """Time ``steps`` gradient steps (after one warm-up) and 50 actions of each method."""
     torch_device = resolve_device(device)
     rng = np.random.default_rng(0)
-    arrays = {
+    arrays: dict[str, np.ndarray] = {
         "frames": rng.integers(0, 256, (sequence_length, batch_size, 3, 64, 64), dtype=np.uint8),
         "actions": rng.uniform(-1, 1, (sequence_length, batch_size, action_dim)).astype(np.float32),
         "rewards": rng.uniform(0, 1, (sequence_length, batch_size)).astype(np.float32),

@@ -53,8 +53,8 @@ class SequenceReplay:
         assert self.directory is not None
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / f"{name}.bin"
-        mode = "r+" if path.exists() and path.stat().st_size == np.dtype(dtype).itemsize * int(np.prod(shape)) else "w+"
-        return np.memmap(path, dtype=dtype, mode=mode, shape=shape)
+        reuse = path.exists() and path.stat().st_size == np.dtype(dtype).itemsize * int(np.prod(shape))
+        return np.memmap(path, dtype=dtype, mode="r+" if reuse else "w+", shape=shape)
 
     def __len__(self) -> int:
         return self.size
@@ -109,7 +109,8 @@ class SequenceReplay:
         state: dict[str, Any] = {"size": self.size, "position": self.position, "episode_id": self.episode_id}
         if self.storage == "memmap":
             for array in (self.frames, self.actions, self.rewards, self.is_last, self.episode_ids):
-                array.flush()  # type: ignore[union-attr]
+                assert isinstance(array, np.memmap)
+                array.flush()
         else:
             used = slice(0, self.size)
             state["arrays"] = {name: getattr(self, name)[used].copy() for name in _ARRAYS}

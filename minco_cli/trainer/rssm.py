@@ -8,10 +8,15 @@ posterior p(s_t | s_t-1, a_t-1, x_t) also sees the observation embedding x_t.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+
+class Policy(Protocol):
+    def sample(self, latent: torch.Tensor) -> torch.Tensor: ...
 
 
 @dataclass
@@ -109,7 +114,7 @@ class RSSM(nn.Module):
             posterior=_stack(posteriors),
         )
 
-    def imagine(self, belief: torch.Tensor, state: torch.Tensor, policy: nn.Module, steps: int) -> Rollout:
+    def imagine(self, belief: torch.Tensor, state: torch.Tensor, policy: Policy, steps: int) -> Rollout:
         """Roll the prior forward ``steps`` times from (belief, state) with ``policy.sample``.
 
         The policy sees detached latents (its gradient reaches the latents only through the

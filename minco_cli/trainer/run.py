@@ -211,7 +211,7 @@ class _Run:
                 cosines.append(cosine)
             for name, value in metrics.items():
                 totals[name] = totals.get(name, 0.0) + value
-        averages = {name: value / schedule.train_steps for name, value in totals.items()}
+        averages: dict[str, float | list[float]] = {name: value / schedule.train_steps for name, value in totals.items()}
         if cosines:
             averages["grad_cosine"] = cosines
         self.log("train", **averages)

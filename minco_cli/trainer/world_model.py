@@ -108,7 +108,10 @@ class WorldModel(nn.Module):
         rollouts = [self.rssm.observe(embedding[1:], actions) for embedding in filtered_views]
         rollout = rollouts[0]
 
-        kl_terms = [L.balanced_kl(r.posterior, r.prior, kl.balance_ratio, kl.free_nats) for r in rollouts]
+        kl_terms = []
+        for view_rollout in rollouts:
+            assert view_rollout.posterior is not None  # observe() always filters
+            kl_terms.append(L.balanced_kl(view_rollout.posterior, view_rollout.prior, kl.balance_ratio, kl.free_nats))
         kl_loss = torch.stack([term[0] for term in kl_terms]).mean()
         kl_value = torch.stack([term[1] for term in kl_terms]).mean()
         dual_loss = None
@@ -141,13 +144,15 @@ class WorldModel(nn.Module):
         first, second = embeddings
         likelihood = self.loss_settings.inverse_likelihood
         directions = [(first[:-1], second[1:]), (second[:-1], first[1:])]
-        return 0.5 * sum(
-            L.inverse_dynamics_nll(*self.inverse_dynamics(now, after), actions, mask, likelihood) for now, after in directions
-        )
+        terms = []
+        for now, after in directions:
+            mean, std = self.inverse_dynamics(now, after)
+            terms.append(L.inverse_dynamics_nll(mean, std, actions, mask, likelihood))
+        return 0.5 * (terms[0] + terms[1])
 
 
 def weighted_total(terms: dict[str, torch.Tensor], scales: dict[str, float]) -> torch.Tensor:
     """Sum of each loss term times its named scale; a term without a scale is a bug."""
     missing = set(terms) - set(scales)
     assert not missing, f"loss terms without a scale: {sorted(missing)}"
-    return sum(scales[name] * value for name, value in terms.items())
+    return torch.stack([scales[name] * value for name, value in terms.items()]).sum()
