@@ -185,6 +185,7 @@ class RePoSceneMixin:
 
     scene: Any
     _hidden_objects: list
+    _get_obs_sensor_data: Any  # provided by ManiSkill's BaseEnv, which every task also derives from
 
     def _setup_repo(self, arena_paths: tuple[str, ...], arena_seed: int, image_size: int) -> None:
         self._arena_paths = arena_paths

@@ -218,7 +218,7 @@ def parse_yaml(path: Path) -> tuple[Any, dict[Location, int]]:
         node = yaml.compose(text, Loader=_RecipeLoader)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
-        lines = {(): mark.line + 1} if mark is not None else {}
+        lines: dict[Location, int] = {(): mark.line + 1} if mark is not None else {}
         problem = getattr(error, "problem", None) or str(error)
         raise RecipeError(path, [Problem((), f"invalid YAML: {problem}")], lines) from None
     return data, (_node_lines(node) if node is not None else {})
@@ -400,7 +400,7 @@ def _toggle_problems(spec: RecipeSpec) -> list[Problem]:
 
 def global_settings(spec: RecipeSpec) -> list[tuple[str, Location, Any]]:
     """(dotted key, where it was written, value) of every setting all jobs get: budget, overrides, videos."""
-    settings = [(f"schedule.{key}", ("budget", key), value) for key, value in spec.budget.items()]
+    settings: list[tuple[str, Location, Any]] = [(f"schedule.{key}", ("budget", key), value) for key, value in spec.budget.items()]
     settings += [(key, ("overrides", key), value) for key, value in spec.overrides.items()]
     for key, attribute in zip(VIDEO_KEYS, ("train", "eval"), strict=True):
         value = getattr(spec.videos, attribute)
