@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from minco_cli.commands.train import parse_assignments
 from minco_cli.envs import EnvSettings, make_env
 from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.run import train
@@ -65,12 +66,9 @@ def main() -> int:
     parser.add_argument("--method", default="dreamer", help="method preset to train")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--run-dir", type=Path, default=None, help="keep the run here (default: a temporary directory)")
-    parser.add_argument("--set", dest="assignments", action="append", default=[], help="extra KEY=VALUE override (JSON value)")
+    parser.add_argument("--set", dest="assignments", action="append", default=[], help="extra KEY=VALUE override, as `minco train --set`")
     args = parser.parse_args()
-    overrides = dict(OVERRIDES)
-    for assignment in args.assignments:
-        key, _, raw = assignment.partition("=")
-        overrides[key] = json.loads(raw)
+    overrides = {**OVERRIDES, **parse_assignments(args.assignments)}
     config = resolve_config(args.method, "toy:reach", args.seed, overrides)
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="minco-learning-check-"))
     start = time.monotonic()

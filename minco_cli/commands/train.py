@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from minco_cli.runner.recipe import task_directory
 from minco_cli.trainer.bench import time_trainer
 from minco_cli.trainer.config import ConfigError, RunConfig
 from minco_cli.trainer.errors import TrainingError
@@ -44,7 +45,7 @@ def train_command(
     """Train one agent in RUN_DIR (resuming it if it holds a checkpoint) and print its summary."""
     try:
         config = resolve_config(method, task, seed, parse_assignments(set_))
-        default_dir = Path("results") / "train" / method / task.replace(":", "_") / f"seed{seed}"
+        default_dir = Path("results") / "train" / method / task_directory(task) / f"seed{seed}"
         summary = _train_with_progress(config, run_dir or default_dir)
     except (ConfigError, TrainingError) as error:
         console.print(f"[red]error:[/red] {error}")

@@ -189,13 +189,15 @@ class _Run:
 
     def train_and_evaluate_if_due(self) -> None:
         loop = self.loop
-        schedule = self.config.schedule
         if loop.agent_step >= loop.next_train:
             self.train_round()
-            loop.next_train += schedule.train_every_env_steps // self.repeat
-        if loop.agent_step >= loop.next_eval:
+            loop.next_train += self.config.schedule.train_every_env_steps // self.repeat
+        self.evaluate_if_due()
+
+    def evaluate_if_due(self) -> None:
+        if self.loop.agent_step >= self.loop.next_eval:
             self.evaluate()
-            loop.next_eval += schedule.eval_every_env_steps // self.repeat
+            self.loop.next_eval += self.config.schedule.eval_every_env_steps // self.repeat
 
     def train_round(self) -> None:
         schedule = self.config.schedule
@@ -254,9 +256,7 @@ class _Run:
                 self.checkpoint()
                 if stop_at_env_step is not None and self.loop.agent_step * self.repeat >= stop_at_env_step:
                     return None
-        if self.loop.agent_step >= self.loop.next_eval:
-            self.evaluate()
-            self.loop.next_eval += self.config.schedule.eval_every_env_steps // self.repeat
+        self.evaluate_if_due()
         self.checkpoint()
         summary = {
             "status": "done",
