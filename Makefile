@@ -55,10 +55,9 @@ quickstart: setup
 learning-check: setup
 	$(PY) scripts/learning_check.py
 
-# MInCo's paper schedule keeps beta near 1e-5 for this short a run: compress it (and skip the probe)
+# MInCo's paper schedule keeps beta near 1e-5 for this short a run: the script compresses it (TOY_METHOD_OVERRIDES)
 learning-check-minco: setup
-	$(PY) scripts/learning_check.py --method minco --set kl.a=8e-4 --set kl.b=4 --set kl.c=0.1 \
-		--set loss.probe_decoder=false --set schedule.total_env_steps=20000
+	$(PY) scripts/learning_check.py --method minco
 
 # MInCo learns Distracted DMC cartpole-balance on 2 CPU cores in under 45 minutes (not in CI: too long)
 learning-check-dmc: setup

@@ -3,7 +3,8 @@
 Two checks (``--check``):
 
 - ``toy`` (``make learning-check``, about 7 minutes on 2 CPU cores): the toy pixel task
-  ``toy:reach`` with a reduced network and budget.
+  ``toy:reach`` with a reduced network and budget; ``--method NAME`` adds that method's own
+  reductions from ``TOY_METHOD_OVERRIDES``.
 - ``dmc`` (``make learning-check-dmc``, at most 45 minutes on 2 CPU cores): MInCo on Distracted
   DMC cartpole-balance with the natural clips of ``../shared/data/videos/train`` (protocol
   ``repo``), paper settings except what ``CHECKS["dmc"]`` states.
@@ -108,6 +109,39 @@ CHECKS: dict[str, Check] = {
 }
 
 
+# What each method's toy check changes on top of CHECKS["toy"]: written here so that
+# `learning_check.py --method NAME` is the whole command. Everything not listed is the check's (or,
+# where the check is silent, the preset's).
+TOY_METHOD_OVERRIDES: dict[str, dict[str, Any]] = {
+    # The paper's schedule keeps beta near 1e-5 over so short a run: compress it; the probe only visualises.
+    "minco": {"kl.a": 8e-4, "kl.b": 4.0, "kl.c": 0.1, "loss.probe_decoder": False, "schedule.total_env_steps": 20_000},
+    # Two (TIA, Iso-Dream: three) latent branches learn more slowly than Dreamer's one at this budget.
+    "tia": {"schedule.total_env_steps": 20_000},
+    "iso-dream": {"schedule.total_env_steps": 20_000},
+    # The reference's actor starts at std 5 with no entropy bonus: its evaluation mode is bang-bang
+    # (every sample of tanh(N(m, 5)) lies near +-1), which parks the toy point in a corner; start from
+    # the other presets' actor (std softplus(0), floor 0.1) instead. beta_y 1 instead of 0.25 (its
+    # README: beta in (0, 1), smaller for noisier tasks; this task has no noise): at 0.25 the cheap
+    # action-free y part took the point's position (KL_y 8 to 12 nats, KL_x under its 3 free nats),
+    # so r_x, the only reward imagination scores, had nothing to predict it from.
+    "denoised-mdp": {
+        "behavior.actor_init_std": 0.0,
+        "behavior.actor_min_std": 0.1,
+        "loss.scales.kl_y": 1.0,
+        "schedule.total_env_steps": 20_000,
+    },
+    # DreamerV3's 512-unit networks and small learning rates make 1,000 gradient steps too few and
+    # each of them slow: the other presets' 200-unit networks and the check's Dreamer learning rates.
+    "hrssm": {
+        "network.belief_size": 200,
+        "network.hidden_size": 200,
+        "optim.actor_lr": 8e-5,
+        "optim.value_lr": 8e-5,
+        "schedule.total_env_steps": 20_000,
+    },
+}
+
+
 def random_policy_returns(config: RunConfig, episodes: int, seed: int) -> list[float]:
     """Returns of uniformly random actions on the run's evaluation environment."""
     env = make_env(config.env, seed=seed, mode="eval")
@@ -138,7 +172,11 @@ def main() -> int:
     args = parser.parse_args()
     check = CHECKS[args.check]
     method = args.method or check.method
-    config = resolve_config(method, check.task, args.seed, {**check.overrides, **parse_assignments(args.assignments)})
+    method_overrides = TOY_METHOD_OVERRIDES.get(method, {}) if args.check == "toy" else {}
+    overrides = {**check.overrides, **method_overrides, **parse_assignments(args.assignments)}
+    config = resolve_config(method, check.task, args.seed, overrides)
+    if method_overrides:
+        print(f"{method}'s own reductions of the {args.check} check: " + ", ".join(f"{key}={value}" for key, value in method_overrides.items()))
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="minco-learning-check-"))
     start = time.monotonic()
     random_returns = random_policy_returns(config, 20, args.seed)

@@ -12,7 +12,7 @@ from torch import nn
 from . import losses as L
 from .branches import BranchState, Imaginer
 from .config import BehaviorConfig, DreamerV3Config
-from .networks import Actor, ScalarHead
+from .networks import Actor, TwoHotHead, scalar_head
 
 
 @contextmanager
@@ -100,7 +100,7 @@ class ActorCritic(nn.Module):
             init_std=config.actor_init_std,
             samples=config.action_samples,
         )
-        self.value = ScalarHead(feature_size, hidden_size)
+        self.value = scalar_head(feature_size, hidden_size, dreamer_v3)
 
     def features(self, latent: torch.Tensor) -> torch.Tensor:
         """What actor and value read of a policy latent."""
@@ -143,4 +143,7 @@ class ActorCritic(nn.Module):
     def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input
         network, if any, trains here)."""
-        return L.value_loss(self.value(self.features(latent[:-1].detach())), returns)
+        features = self.features(latent[:-1].detach())
+        if isinstance(self.value, TwoHotHead):
+            return L.two_hot_value_loss(self.value.logits(features), returns, self.value.bins)
+        return L.value_loss(self.value(features), returns)

@@ -347,6 +347,17 @@ class DreamerV3Config(_Section):
     Defaults are NM512/dreamerv3-torch's, the code HRSSM builds on.
     """
 
+    discrete_classes: PositiveInt | None = Field(
+        None, description="each of the network.state_size stochastic variables is a categorical of this many classes, "
+        "sampled one-hot with straight-through gradients (dyn_discrete 32); null: the Gaussian stochastic state"
+    )
+    unimix: float = Field(0.01, ge=0, lt=1, description="with discrete_classes: the uniform share mixed into every categorical (unimix_ratio 0.01)")
+    two_hot_heads: bool = Field(
+        False, description="the reward and value heads predict a softmax over bins evenly spaced in symlog space, trained "
+        "by the cross-entropy with the target's symlog two-hot encoding, output layer zero-initialised "
+        "(DiscDist, outscale 0); false: unit-variance Gaussian heads"
+    )
+    two_hot_bins: int = Field(255, ge=2, description="with two_hot_heads: the bins, evenly spaced over [-20, 20] in symlog space (255)")
     return_normalisation: bool = Field(
         False, description="the actor maximises the advantage (R - v) / max(1, P_high - P_low) of its lambda-returns R, "
         "P each an EMA of a percentile of the batch's returns (reward_EMA: RewardEMA); false: the raw returns"
@@ -531,9 +542,22 @@ def hrssm_problems(config: RunConfig) -> list[str]:
     return problems
 
 
+def dreamer_v3_problems(config: RunConfig) -> list[str]:
+    """DreamerV3 backbone parts that the rest of the config cannot take."""
+    dreamer_v3, problems = config.dreamer_v3, []
+    if dreamer_v3.two_hot_heads and config.world.reward_heads != "joint":
+        problems.append(
+            "dreamer_v3.two_hot_heads needs world.reward_heads=joint (a per-branch sum of rewards has no two-hot distribution)"
+        )
+    if dreamer_v3.discrete_classes is not None and config.iso_dream.enabled:
+        problems.append("dreamer_v3.discrete_classes is not available with iso_dream.enabled (its noncontrollable RSSM is Gaussian)")
+    return problems
+
+
 def consistency_problems(config: RunConfig) -> list[str]:
     """Contradictory settings, each as a message naming the settings involved."""
     problems = world_problems(config.world, config.kl.schedule) + iso_dream_problems(config) + hrssm_problems(config)
+    problems += dreamer_v3_problems(config)
     views = config.augmentation.views
     if config.loss.representation == "simsiam" and views != 2:
         problems.append("loss.representation=simsiam needs augmentation.views=2 (two random-shift views)")

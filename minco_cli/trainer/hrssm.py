@@ -97,7 +97,8 @@ class HRSSMWorldModel(WorldModel):
 
     def __init__(self, config: RunConfig, action_dim: int, channels_last: bool = True) -> None:
         super().__init__(
-            config.network, config.augmentation, config.kl, config.loss, config.env.image_size, action_dim, channels_last, config.world
+            config.network, config.augmentation, config.kl, config.loss, config.env.image_size, action_dim, channels_last, config.world,
+            config.dreamer_v3,
         )
         self.settings = config.hrssm
         self.image_size = config.env.image_size

@@ -47,7 +47,7 @@ from .behavior import PolicyInput
 from .branches import BranchState, ImaginedTrajectory, Policy
 from .config import RunConfig
 from .networks import Decoder, Encoder
-from .rssm import Gaussian, Rollout
+from .rssm import Gaussian, Rollout, stack_distributions
 from .world_model import Batch, RewardAdversaryFit, WorldModel, WorldModelOutput, preprocess
 
 
@@ -191,11 +191,7 @@ class EmbeddingDrivenBranch(nn.Module):
             beliefs.append(belief)
             states.append(prior.sample())
             priors.append(prior)
-        return Rollout(belief=torch.stack(beliefs), state=torch.stack(states), prior=stack_gaussians(priors))
-
-def stack_gaussians(gaussians: list[Gaussian]) -> Gaussian:
-    """Per-step Gaussians stacked along a new leading time axis."""
-    return Gaussian(torch.stack([g.mean for g in gaussians]), torch.stack([g.std for g in gaussians]))
+        return Rollout(belief=torch.stack(beliefs), state=torch.stack(states), prior=stack_distributions(priors))
 
 
 NONCONTROLLABLE = "noncontrollable"
@@ -259,6 +255,7 @@ class IsoDreamWorldModel(WorldModel):
             action_dim,
             channels_last,
             config.world,
+            config.dreamer_v3,
         )
         self.settings = config.iso_dream
         # the reference's ConvEncoder: two conv layers shared by the three branches, two of each branch's own

@@ -11,7 +11,7 @@ import math
 import torch
 from torch.nn import functional as F
 
-from .rssm import Gaussian
+from .rssm import Categorical, Gaussian, LatentDistribution
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -41,7 +41,21 @@ def gaussian_kl(posterior: Gaussian, prior: Gaussian) -> torch.Tensor:
     return 0.5 * (variance_ratio + mean_term - 1.0 - variance_ratio.log()).sum(-1)
 
 
-def balanced_kl(posterior: Gaussian, prior: Gaussian, balance_ratio: float | None, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
+def categorical_kl(posterior: Categorical, prior: Categorical) -> torch.Tensor:
+    """KL(posterior || prior) of independent categoricals (log-probability ``logits`` (..., N, K)),
+    summed over the N variables (DreamerV3's discrete latents)."""
+    return (posterior.logits.exp() * (posterior.logits - prior.logits)).sum((-2, -1))
+
+
+def latent_kl(posterior: LatentDistribution, prior: LatentDistribution) -> torch.Tensor:
+    """KL(posterior || prior) of a stochastic state, Gaussian or discrete: :func:`gaussian_kl` or :func:`categorical_kl`."""
+    if isinstance(posterior, Categorical) and isinstance(prior, Categorical):
+        return categorical_kl(posterior, prior)
+    assert isinstance(posterior, Gaussian) and isinstance(prior, Gaussian), "posterior and prior of different kinds"
+    return gaussian_kl(posterior, prior)
+
+
+def balanced_kl(posterior: LatentDistribution, prior: LatentDistribution, balance_ratio: float | None, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
     """The KL of Eq. 2 / Eq. 11 before its weight beta, with KL balancing; returns (loss, KL value).
 
     ``balance_ratio`` r gives alpha = r / (r + 1) (Appendix C): the prior is trained by
@@ -49,13 +63,13 @@ def balanced_kl(posterior: Gaussian, prior: Gaussian, balance_ratio: float | Non
     ``None`` is the plain KL, whose gradient reaches both sides with weight 1 (Dreamer).
     ``free_nats`` clips each step's KL from below, so KL under it gives no gradient (Dreamer: 3).
     """
-    value = gaussian_kl(posterior, prior)
+    value = latent_kl(posterior, prior)
     if balance_ratio is None:
         loss = torch.clamp(value, min=free_nats).mean()
     else:
         alpha = balance_ratio / (balance_ratio + 1.0)
-        prior_side = torch.clamp(gaussian_kl(posterior.detach(), prior), min=free_nats).mean()
-        posterior_side = torch.clamp(gaussian_kl(posterior, prior.detach()), min=free_nats).mean()
+        prior_side = torch.clamp(latent_kl(posterior.detach(), prior), min=free_nats).mean()
+        posterior_side = torch.clamp(latent_kl(posterior, prior.detach()), min=free_nats).mean()
         loss = alpha * prior_side + (1.0 - alpha) * posterior_side
     return loss, value.mean().detach()
 
@@ -170,7 +184,7 @@ def iso_dream_inverse_dynamics_loss(predicted_action: torch.Tensor, action: torc
     return (per_transition * mask).sum() / mask.sum().clamp(min=1.0)
 
 
-def mean_clipped_balanced_kl(posterior: Gaussian, prior: Gaussian, balance_ratio: float, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
+def mean_clipped_balanced_kl(posterior: LatentDistribution, prior: LatentDistribution, balance_ratio: float, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
     """The KL term of one latent branch as Iso-Dream's code computes it; returns (loss, KL value).
 
     KL balancing with alpha = r / (r + 1) on the prior side, as :func:`balanced_kl`, but each side's
@@ -180,9 +194,9 @@ def mean_clipped_balanced_kl(posterior: Gaussian, prior: Gaussian, balance_ratio
     The reference's ``kl_balance`` b is the prior side's weight: b = 0.8 is r = 4.
     """
     alpha = balance_ratio / (balance_ratio + 1.0)
-    prior_side = gaussian_kl(posterior.detach(), prior).mean().clamp(min=free_nats)
-    posterior_side = gaussian_kl(posterior, prior.detach()).mean().clamp(min=free_nats)
-    return alpha * prior_side + (1.0 - alpha) * posterior_side, gaussian_kl(posterior, prior).mean().detach()
+    prior_side = latent_kl(posterior.detach(), prior).mean().clamp(min=free_nats)
+    posterior_side = latent_kl(posterior, prior.detach()).mean().clamp(min=free_nats)
+    return alpha * prior_side + (1.0 - alpha) * posterior_side, latent_kl(posterior, prior).mean().detach()
 
 
 # --- TIA ---
@@ -205,14 +219,14 @@ def reward_dissociation_loss(prediction: torch.Tensor, target: torch.Tensor, mas
     return -reward_loss(prediction, target, mask)
 
 
-def mean_clipped_kl(posterior: Gaussian, prior: Gaussian, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
+def mean_clipped_kl(posterior: LatentDistribution, prior: LatentDistribution, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Dreamer v1's KL term as TIA's code computes it: max(mean KL(posterior || prior), free_nats).
 
     The KL is averaged over (T, B) *before* the clip (``div = tf.maximum(tf.reduce_mean(kl), free_nats)``
     for both the task and the distractor model), so the whole term gives no gradient while the batch's
     mean KL is under ``free_nats``; unbalanced, its gradient reaches both sides. Returns (loss, KL value).
     """
-    value = gaussian_kl(posterior, prior).mean()
+    value = latent_kl(posterior, prior).mean()
     return torch.clamp(value, min=free_nats), value.detach()
 
 
@@ -294,3 +308,47 @@ def normalised_actor_loss(
     reaches the actor through both R and v(s_t) of the imagined states (``imag_gradient: dynamics``).
     """
     return -((returns - values) / scale.detach()).mean() - entropy_scale * entropy.mean()
+
+
+# --- DreamerV3's symlog two-hot heads (dreamer_v3.two_hot_heads) ---
+# Hafner et al., "Mastering Diverse Domains through World Models" (2023), as NM512/dreamerv3-torch
+# (the code HRSSM builds on) computes them: tools.symlog / symexp and DiscDist.
+
+
+def symlog(values: torch.Tensor) -> torch.Tensor:
+    """sign(x) ln(1 + |x|): compresses large magnitudes, near the identity around 0."""
+    return torch.sign(values) * torch.log1p(values.abs())
+
+
+def symexp(values: torch.Tensor) -> torch.Tensor:
+    """sign(x) (exp(|x|) - 1), the inverse of :func:`symlog`."""
+    return torch.sign(values) * torch.expm1(values.abs())
+
+
+def two_hot(values: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """Two-hot encodings (..., K) of ``values`` (...) over ascending ``bins`` (K): the weight split
+    between the two bins around each value in proportion to closeness (values outside the bins clipped
+    to the end bins), so that the weights' expectation over the bins is the value."""
+    clipped = values.clamp(float(bins[0]), float(bins[-1]))
+    above = torch.bucketize(clipped, bins).clamp(1, len(bins) - 1)
+    below = above - 1
+    weight_above = (clipped - bins[below]) / (bins[above] - bins[below])
+    encoding = torch.zeros(*values.shape, len(bins), dtype=values.dtype, device=values.device)
+    encoding.scatter_(-1, below.unsqueeze(-1), (1.0 - weight_above).unsqueeze(-1))
+    encoding.scatter_add_(-1, above.unsqueeze(-1), weight_above.unsqueeze(-1))
+    return encoding
+
+
+def two_hot_symlog_nll(logits: torch.Tensor, target: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """Elementwise cross-entropy of bin ``logits`` (..., K) with the two-hot encoding of symlog(target) (...)."""
+    return -(two_hot(symlog(target), bins) * F.log_softmax(logits, -1)).sum(-1)
+
+
+def two_hot_reward_loss(logits: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """-J_R with a two-hot reward head: :func:`two_hot_symlog_nll`, invalid transitions zeroed, averaged as :func:`reward_loss`."""
+    return (two_hot_symlog_nll(logits, target, bins) * mask).mean()
+
+
+def two_hot_value_loss(logits: torch.Tensor, returns: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """Value regression on detached lambda-returns with a two-hot value head (:func:`two_hot_symlog_nll`)."""
+    return two_hot_symlog_nll(logits, returns.detach(), bins).mean()

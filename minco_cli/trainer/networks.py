@@ -16,6 +16,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from .config import DreamerV3Config
+from .losses import symexp
+
 class Encoder(nn.Module):
     """4 conv layers (``depth`` x 1/2/4/8 channels, kernel 4, stride 2, ReLU): 64x64x3 -> features.
 
@@ -112,6 +115,37 @@ class ScalarHead(nn.Module):
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
         return self.net(latent).float().squeeze(-1)
+
+
+class TwoHotHead(nn.Module):
+    """DreamerV3's reward or value model (``dreamer_v3.two_hot_heads``): the MLP of :class:`ScalarHead`
+    with a logit per bin of ``bins`` evenly spaced over [-20, 20] in symlog space. It predicts
+    symexp of the bins' expectation; :func:`minco_cli.trainer.losses.two_hot_symlog_nll` trains its
+    :meth:`logits`. The output layer starts at zero (outscale 0): every prediction starts at 0."""
+
+    bins: torch.Tensor  # (bins,) ascending, in symlog space
+
+    def __init__(self, latent_size: int, hidden_size: int, bins: int = 255) -> None:
+        super().__init__()
+        self.net = mlp(latent_size, hidden_size, bins, hidden_layers=3)
+        output_layer = self.net[-1]
+        assert isinstance(output_layer, nn.Linear)
+        nn.init.zeros_(output_layer.weight)
+        nn.init.zeros_(output_layer.bias)
+        self.register_buffer("bins", torch.linspace(-20.0, 20.0, bins), persistent=False)
+
+    def logits(self, latent: torch.Tensor) -> torch.Tensor:
+        return self.net(latent).float()
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        return symexp((self.logits(latent).softmax(-1) * self.bins).sum(-1))
+
+
+def scalar_head(latent_size: int, hidden_size: int, dreamer_v3: DreamerV3Config) -> ScalarHead | TwoHotHead:
+    """A reward or value model: Gaussian (:class:`ScalarHead`), or two-hot with ``dreamer_v3.two_hot_heads``."""
+    if dreamer_v3.two_hot_heads:
+        return TwoHotHead(latent_size, hidden_size, dreamer_v3.two_hot_bins)
+    return ScalarHead(latent_size, hidden_size)
 
 
 class SimSiamPredictor(nn.Module):

@@ -143,19 +143,19 @@ _ISO_DREAM: dict[str, Any] = {
 
 # HRSSM (Sun et al., ICML 2024) as its official code runs DMC: bit1029public/HRSSM, configs.yaml "defaults" +
 # "dmc_vision" and dreamer.py's arguments (see minco_cli/trainer/hrssm.py for the parts). Its backbone is
-# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared Dreamer v1/v2-style backbone with one
-# DreamerV3 part switched on (return normalisation, dreamer_v3.return_normalisation). The backbone differs from
-# DreamerV3 in: a Gaussian stochastic state of 32 (DreamerV3: 32 categoricals of 32 classes with 1% unimix,
-# straight-through), a zero initial latent (learned, tanh(W)), ELU MLPs and a plain GRU without normalisation
-# (LayerNorm + SiLU, a layer-norm GRU), ReLU convolutions to 2 x 2 x 256 = 1024 features (LayerNorm + SiLU to
-# 4 x 4 x 256), unit-variance Gaussian reward and value heads of 3 hidden layers (symlog two-hot heads of 2
-# layers of 512 units, zero-initialised outputs), no continuation head (cont, scale 1, whose discounts also
-# weight the actor and value losses), no slow value target (EMA 0.02 every update, also a regulariser of the
-# value), the tanh-squashed Gaussian actor with softplus std (tanh mean, std 0.9 sigmoid(x + 2) + 0.1),
-# PyTorch's default initialisation (truncated normal), one Adam eps 1e-8 and one gradient clip 100 for all
-# optimisers (actor and value eps 1e-5; model clip 1000); and, in the loop, one environment (4), no pretraining
-# burst of 100 gradient steps after the prefill, and gradient steps in rounds of 250 every 1000 environment steps
-# (one every 4 environment steps).
+# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared backbone with three DreamerV3 parts
+# switched on (the dreamer_v3 section): discrete latents (32 categoricals of 32 classes, 1% unimix,
+# straight-through samples), symlog two-hot reward and value heads (255 bins, zero-initialised outputs) and
+# return normalisation. The backbone still differs from DreamerV3 in: a zero initial latent (learned, tanh(W)),
+# ELU MLPs and a plain GRU without normalisation (LayerNorm + SiLU, a layer-norm GRU), ReLU convolutions to
+# 2 x 2 x 256 = 1024 features (LayerNorm + SiLU to 4 x 4 x 256), reward and value heads of 3 hidden layers
+# (2 layers of 512 units), no continuation head (cont, scale 1, whose discounts also weight the actor and value
+# losses), no slow value target (EMA 0.02 every update, also a regulariser of the value), the tanh-squashed
+# Gaussian actor with softplus std (tanh mean, std 0.9 sigmoid(x + 2) + 0.1), PyTorch's default initialisation
+# (truncated normal), one Adam eps 1e-8 and one gradient clip 100 for all optimisers (actor and value eps
+# 1e-5; model clip 1000); and, in the loop, one environment (4), no pretraining burst of 100 gradient steps
+# after the prefill, and gradient steps in rounds of 250 every 1000 environment steps (one every 4
+# environment steps).
 _HRSSM: dict[str, Any] = {
     "hrssm.enabled": True,  # masking, target encoder and RSSM, latent reconstruction, bisimulation (mbr and simsr on)
     "hrssm.mask_ratio": 0.5,  # mask_ratio 0.5
@@ -180,7 +180,9 @@ _HRSSM: dict[str, Any] = {
     "kl.balance_ratio": 5.0,
     "kl.free_nats": 1.0,
     "network.belief_size": 512,  # dyn_deter 512
-    "network.state_size": 32,  # dyn_stoch 32 (each a 32-way categorical there, dyn_discrete 32)
+    "network.state_size": 32,  # dyn_stoch 32, each a categorical of dyn_discrete 32 classes
+    "dreamer_v3.discrete_classes": 32,  # dyn_discrete 32 (unimix_ratio 0.01: the default)
+    "dreamer_v3.two_hot_heads": True,  # reward_head / value_head: symlog_disc, 255 bins, outscale 0
     "network.hidden_size": 512,  # dyn_hidden 512, units 512 (reward, actor and value MLPs)
     "optim.model_lr": 1e-4,  # model_lr 1e-4 (opt_eps 1e-8, the default)
     "optim.actor_lr": 3e-5,  # actor_lr 3e-5

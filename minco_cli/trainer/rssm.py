@@ -1,7 +1,9 @@
 """Recurrent state-space model (PlaNet/Dreamer RSSM, Section III-B).
 
 The latent of a time step is the GRU *belief* h_t (deterministic, 200) and the Gaussian
-*stochastic state* s_t (30). The prior q(s_t | s_t-1, a_t-1) sees only the belief; the
+*stochastic state* s_t (30), or, with ``classes`` set (DreamerV3's discrete latents,
+``dreamer_v3.discrete_classes``), ``state_size`` categorical variables of ``classes`` classes each,
+a one-hot vector per variable. The prior q(s_t | s_t-1, a_t-1) sees only the belief; the
 posterior p(s_t | s_t-1, a_t-1, x_t) also sees the observation embedding x_t. An RSSM built with
 ``action_dim=0`` is action-free: its transition takes a zero-width action (a latent branch that
 no action moves, see :mod:`minco_cli.trainer.branches`). Imagination (rolling the prior with a
@@ -30,13 +32,42 @@ class Gaussian:
 
 
 @dataclass
+class Categorical:
+    """Independent categorical variables (DreamerV3's discrete stochastic state): ``logits`` (..., N, K)
+    of N variables of K classes, already mixed with the uniform distribution (see :func:`unimix_logits`)."""
+
+    logits: torch.Tensor
+
+    def sample(self) -> torch.Tensor:
+        """One-hot samples, flattened to (..., N * K), with straight-through gradients: the forward value
+        is the one-hot sample, the gradient that of the class probabilities (DreamerV3's OneHotDist)."""
+        probabilities = self.logits.softmax(-1)
+        indices = torch.multinomial(probabilities.reshape(-1, probabilities.shape[-1]), 1).reshape(probabilities.shape[:-1])
+        one_hot = F.one_hot(indices, probabilities.shape[-1]).to(probabilities.dtype)
+        return (one_hot + probabilities - probabilities.detach()).flatten(-2)
+
+    def detach(self) -> Categorical:
+        return Categorical(self.logits.detach())
+
+
+LatentDistribution = Gaussian | Categorical
+
+
+def unimix_logits(logits: torch.Tensor, unimix: float) -> torch.Tensor:
+    """Log-probabilities of (1 - unimix) softmax(logits) + unimix / K over the last axis (DreamerV3's
+    1 % uniform mix keeps every class probable, so the KL stays finite and gradients never vanish)."""
+    probabilities = (1.0 - unimix) * logits.softmax(-1) + unimix / logits.shape[-1]
+    return probabilities.log()
+
+
+@dataclass
 class Rollout:
     """Time-major outputs of :meth:`RSSM.observe`."""
 
     belief: torch.Tensor
     state: torch.Tensor
-    prior: Gaussian
-    posterior: Gaussian | None = None
+    prior: LatentDistribution
+    posterior: LatentDistribution | None = None
 
     @property
     def latent(self) -> torch.Tensor:
@@ -53,42 +84,56 @@ class RSSM(nn.Module):
         state_size: int = 30,
         hidden_size: int = 200,
         min_std: float = 0.1,
+        classes: int | None = None,
+        unimix: float = 0.01,
     ) -> None:
         super().__init__()
         self.belief_size = belief_size
         self.state_size = state_size
         self.min_std = min_std
-        self.embed_state_action = nn.Linear(state_size + action_dim, belief_size)
+        self.classes = classes
+        self.unimix = unimix
+        # Gaussian: a mean and a std per state dimension; discrete: a logit per class of each variable
+        outputs = 2 * state_size if classes is None else state_size * classes
+        self.embed_state_action = nn.Linear(self.stochastic_size + action_dim, belief_size)
         self.gru = nn.GRUCell(belief_size, belief_size)
-        self.prior_net = nn.Sequential(nn.Linear(belief_size, hidden_size), nn.ELU(), nn.Linear(hidden_size, 2 * state_size))
+        self.prior_net = nn.Sequential(nn.Linear(belief_size, hidden_size), nn.ELU(), nn.Linear(hidden_size, outputs))
         self.posterior_net = nn.Sequential(
-            nn.Linear(belief_size + embedding_size, hidden_size), nn.ELU(), nn.Linear(hidden_size, 2 * state_size)
+            nn.Linear(belief_size + embedding_size, hidden_size), nn.ELU(), nn.Linear(hidden_size, outputs)
         )
 
     @property
+    def stochastic_size(self) -> int:
+        """Width of a sampled stochastic state: ``state_size``, or ``state_size x classes`` one-hot entries."""
+        return self.state_size if self.classes is None else self.state_size * self.classes
+
+    @property
     def latent_size(self) -> int:
-        return self.belief_size + self.state_size
+        return self.belief_size + self.stochastic_size
 
     def initial(self, batch_size: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """Zero belief and state, the start of every sequence and episode."""
         return (
             torch.zeros(batch_size, self.belief_size, device=device),
-            torch.zeros(batch_size, self.state_size, device=device),
+            torch.zeros(batch_size, self.stochastic_size, device=device),
         )
 
-    def _gaussian(self, net: nn.Module, inputs: torch.Tensor) -> Gaussian:
-        mean, raw_std = net(inputs).float().chunk(2, -1)
+    def _distribution(self, net: nn.Module, inputs: torch.Tensor) -> LatentDistribution:
+        outputs = net(inputs).float()
+        if self.classes is not None:
+            return Categorical(unimix_logits(outputs.unflatten(-1, (self.state_size, self.classes)), self.unimix))
+        mean, raw_std = outputs.chunk(2, -1)
         return Gaussian(mean, F.softplus(raw_std) + self.min_std)
 
-    def transition(self, belief: torch.Tensor, state: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, Gaussian]:
+    def transition(self, belief: torch.Tensor, state: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, LatentDistribution]:
         """Next belief and prior from the previous belief, state and action."""
         hidden = F.elu(self.embed_state_action(torch.cat([state, action], -1)))
         # the belief stays float32 between steps, also under a bfloat16 autocast
         next_belief = self.gru(hidden, belief).float()
-        return next_belief, self._gaussian(self.prior_net, next_belief)
+        return next_belief, self._distribution(self.prior_net, next_belief)
 
-    def posterior(self, belief: torch.Tensor, embedding: torch.Tensor) -> Gaussian:
-        return self._gaussian(self.posterior_net, torch.cat([belief, embedding], -1))
+    def posterior(self, belief: torch.Tensor, embedding: torch.Tensor) -> LatentDistribution:
+        return self._distribution(self.posterior_net, torch.cat([belief, embedding], -1))
 
     def observe(self, embeddings: torch.Tensor, actions: torch.Tensor, is_first: torch.Tensor | None = None) -> Rollout:
         """Filter a sequence: ``actions`` (T, B, A) a_0..a_T-1 and ``embeddings`` (T, B, E) x_1..x_T.
@@ -115,10 +160,16 @@ class RSSM(nn.Module):
         return Rollout(
             belief=torch.stack(beliefs),
             state=torch.stack(states),
-            prior=_stack(priors),
-            posterior=_stack(posteriors),
+            prior=stack_distributions(priors),
+            posterior=stack_distributions(posteriors),
         )
 
 
-def _stack(gaussians: list[Gaussian]) -> Gaussian:
-    return Gaussian(torch.stack([g.mean for g in gaussians]), torch.stack([g.std for g in gaussians]))
+def stack_distributions(distributions: Sequence[LatentDistribution]) -> LatentDistribution:
+    """Per-step distributions (all of one kind) stacked along a new leading time axis."""
+    if isinstance(distributions[0], Categorical):
+        return Categorical(torch.stack([d.logits for d in distributions if isinstance(d, Categorical)]))
+    return Gaussian(
+        torch.stack([d.mean for d in distributions if isinstance(d, Gaussian)]),
+        torch.stack([d.std for d in distributions if isinstance(d, Gaussian)]),
+    )

@@ -22,10 +22,10 @@ from . import losses as L
 from .augment import random_shift
 from .behavior import PolicyInput
 from .branches import BranchState, ImaginedTrajectory, MaskedDecoder, Policy, concat_latents
-from .config import AugmentationConfig, KLConfig, LossConfig, NetworkConfig, RunConfig, WorldConfig
-from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, init_log_beta, mlp
+from .config import AugmentationConfig, DreamerV3Config, KLConfig, LossConfig, NetworkConfig, RunConfig, WorldConfig
+from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, TwoHotHead, init_log_beta, mlp, scalar_head
 from .behavior import frozen
-from .rssm import RSSM, Gaussian, Rollout
+from .rssm import RSSM, LatentDistribution, Rollout
 
 
 @dataclass
@@ -68,6 +68,7 @@ class WorldModel(nn.Module):
         action_dim: int,
         channels_last: bool = True,
         world: WorldConfig = WorldConfig(),
+        dreamer_v3: DreamerV3Config = DreamerV3Config(),
     ) -> None:
         super().__init__()
         self.augmentation = augmentation
@@ -95,6 +96,8 @@ class WorldModel(nn.Module):
                 branch.state_size or network.state_size,
                 network.hidden_size,
                 network.min_std,
+                dreamer_v3.discrete_classes,
+                dreamer_v3.unimix,
             )
             self.add_module(f"{prefix}rssm", rssm)
             self.rssms[branch.name] = rssm
@@ -102,7 +105,7 @@ class WorldModel(nn.Module):
         # keeps the single-branch name, a further one is <branch>_reward_head
         self.reward_heads: dict[str, ScalarHead] = {}
         if world.reward_heads == "joint":
-            self.reward_head = ScalarHead(self.latent_size(world.reward_branches), network.hidden_size)
+            self.reward_head = scalar_head(self.latent_size(world.reward_branches), network.hidden_size, dreamer_v3)
         else:
             for index, name in enumerate(world.reward_branches):
                 head = ScalarHead(self.rssms[name].latent_size, network.hidden_size)
@@ -152,7 +155,10 @@ class WorldModel(nn.Module):
             from .hrssm import HRSSMWorldModel
 
             return HRSSMWorldModel(config, action_dim, channels_last)
-        return cls(config.network, config.augmentation, config.kl, config.loss, config.env.image_size, action_dim, channels_last, config.world)
+        return cls(
+            config.network, config.augmentation, config.kl, config.loss, config.env.image_size, action_dim, channels_last, config.world,
+            config.dreamer_v3,
+        )
 
     # ---- branches: what the agent acts and imagines through -----------------------------------
 
@@ -347,7 +353,7 @@ class WorldModel(nn.Module):
 
         terms: dict[str, torch.Tensor] = {
             # the reward is predicted from view 1's latents only, as in the authors' code
-            "reward": L.reward_loss(self.reward_prediction(first_view), batch.rewards[:-1], transition_mask),
+            "reward": self._reward_loss(first_view, batch.rewards[:-1], transition_mask),
             "kl": weighted_kl,
         }
         for name in self.branch_names[1:]:
@@ -374,7 +380,15 @@ class WorldModel(nn.Module):
             terms["inverse_dynamics"] = L.iso_dream_inverse_dynamics_loss(predicted, actions, transition_mask)
         return WorldModelOutput(terms, kl_weight, kl_values[primary], dual_loss, first_view)
 
-    def _branch_kl(self, branch: str, posterior: Gaussian, prior: Gaussian, free_nats: float) -> tuple[torch.Tensor, torch.Tensor]:
+    def _reward_loss(self, states: Mapping[str, Rollout], rewards: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The reward term: the Gaussian NLL of the predicted reward, or a two-hot head's cross-entropy."""
+        if isinstance(self.reward_head, TwoHotHead):
+            return L.two_hot_reward_loss(self.reward_head.logits(self.reward_latent(states)), rewards, mask, self.reward_head.bins)
+        return L.reward_loss(self.reward_prediction(states), rewards, mask)
+
+    def _branch_kl(
+        self, branch: str, posterior: LatentDistribution, prior: LatentDistribution, free_nats: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """A branch's KL term before its weight, clipped at ``free_nats`` per step or on the batch's mean
         (the branch's ``kl_free_nats_over``); returns (loss, KL value)."""
         balance_ratio = self.kl_settings.balance_ratio

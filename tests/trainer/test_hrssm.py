@@ -169,6 +169,9 @@ def test_each_term_reaches_only_its_parameters(tiny_config, make_batch, term, re
     torch.manual_seed(0)
     # no free nats: the KL of a fresh tiny model is under 1 nat, and the clip would hide where it reaches
     model = WorldModel.from_config(tiny_config("hrssm", **{"kl.free_nats": 0.0}), action_dim=2)
+    # the two-hot reward head's output layer starts at zero, so at initialisation no gradient flows
+    # back through it: give it weights, as after the first steps
+    torch.nn.init.normal_(model.reward_head.net[-1].weight)
     loss = model.losses(make_batch(), agent_step=0).losses[term]
     for name in reaches:
         assert _reached(model.get_submodule(name), loss), f"{term} should reach {name}"
