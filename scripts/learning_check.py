@@ -132,11 +132,15 @@ TOY_METHOD_OVERRIDES: dict[str, dict[str, Any]] = {
     },
     # DreamerV3's 512-unit networks and small learning rates make 1,000 gradient steps too few and
     # each of them slow: the other presets' 200-unit networks and the check's Dreamer learning rates.
+    # Its own entropy bonus 3e-4: the check's 0.01 is sized for raw returns; HRSSM's actor divides its
+    # advantages by the returns' spread (return normalisation), and with 0.01 the bonus outweighed
+    # them: the action entropy stayed at its initial 1.35 for 20,000 steps (final return 11.9).
     "hrssm": {
         "network.belief_size": 200,
         "network.hidden_size": 200,
         "optim.actor_lr": 8e-5,
         "optim.value_lr": 8e-5,
+        "behavior.action_entropy_scale": 3e-4,
         "schedule.total_env_steps": 20_000,
     },
 }
