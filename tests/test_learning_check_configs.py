@@ -32,7 +32,7 @@ learning_check = _load_script()
 def _dotted(config: Any, key: str) -> Any:
     value = config
     for part in key.split("."):
-        value = getattr(value, part)
+        value = value[part] if isinstance(value, dict) else getattr(value, part)  # loss.scales is a dict
     return value
 
 
