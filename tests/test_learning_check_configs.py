@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import preset_names, resolve_config
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "learning_check.py"
@@ -29,10 +30,10 @@ def _load_script() -> ModuleType:
 learning_check = _load_script()
 
 
-def _dotted(config: Any, key: str) -> Any:
-    value = config
+def _dotted(config: RunConfig, key: str) -> Any:
+    value: Any = config.settings_tree()
     for part in key.split("."):
-        value = value[part] if isinstance(value, dict) else getattr(value, part)  # loss.scales is a dict
+        value = value[part]
     return value
 
 

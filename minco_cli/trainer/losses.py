@@ -42,9 +42,10 @@ def gaussian_kl(posterior: Gaussian, prior: Gaussian) -> torch.Tensor:
 
 
 def categorical_kl(posterior: Categorical, prior: Categorical) -> torch.Tensor:
-    """KL(posterior || prior) of independent categoricals (log-probability ``logits`` (..., N, K)),
+    """KL(posterior || prior) of independent categoricals (``log_probabilities`` (..., N, K)),
     summed over the N variables (DreamerV3's discrete latents)."""
-    return (posterior.logits.exp() * (posterior.logits - prior.logits)).sum((-2, -1))
+    log_posterior = posterior.log_probabilities
+    return (log_posterior.exp() * (log_posterior - prior.log_probabilities)).sum((-2, -1))
 
 
 def latent_kl(posterior: LatentDistribution, prior: LatentDistribution) -> torch.Tensor:

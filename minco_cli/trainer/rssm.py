@@ -13,7 +13,7 @@ policy) is :meth:`minco_cli.trainer.world_model.WorldModel.imagine`, over every 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -33,27 +33,28 @@ class Gaussian:
 
 @dataclass
 class Categorical:
-    """Independent categorical variables (DreamerV3's discrete stochastic state): ``logits`` (..., N, K)
-    of N variables of K classes, already mixed with the uniform distribution (see :func:`unimix_logits`)."""
+    """Independent categorical variables (DreamerV3's discrete stochastic state): normalised
+    ``log_probabilities`` (..., N, K) of N variables of K classes, already mixed with the uniform
+    distribution (see :func:`unimix_log_probabilities`)."""
 
-    logits: torch.Tensor
+    log_probabilities: torch.Tensor
 
     def sample(self) -> torch.Tensor:
         """One-hot samples, flattened to (..., N * K), with straight-through gradients: the forward value
         is the one-hot sample, the gradient that of the class probabilities (DreamerV3's OneHotDist)."""
-        probabilities = self.logits.softmax(-1)
+        probabilities = self.log_probabilities.softmax(-1)
         indices = torch.multinomial(probabilities.reshape(-1, probabilities.shape[-1]), 1).reshape(probabilities.shape[:-1])
         one_hot = F.one_hot(indices, probabilities.shape[-1]).to(probabilities.dtype)
         return (one_hot + probabilities - probabilities.detach()).flatten(-2)
 
     def detach(self) -> Categorical:
-        return Categorical(self.logits.detach())
+        return Categorical(self.log_probabilities.detach())
 
 
 LatentDistribution = Gaussian | Categorical
 
 
-def unimix_logits(logits: torch.Tensor, unimix: float) -> torch.Tensor:
+def unimix_log_probabilities(logits: torch.Tensor, unimix: float) -> torch.Tensor:
     """Log-probabilities of (1 - unimix) softmax(logits) + unimix / K over the last axis (DreamerV3's
     1 % uniform mix keeps every class probable, so the KL stays finite and gradients never vanish)."""
     probabilities = (1.0 - unimix) * logits.softmax(-1) + unimix / logits.shape[-1]
@@ -121,7 +122,7 @@ class RSSM(nn.Module):
     def _distribution(self, net: nn.Module, inputs: torch.Tensor) -> LatentDistribution:
         outputs = net(inputs).float()
         if self.classes is not None:
-            return Categorical(unimix_logits(outputs.unflatten(-1, (self.state_size, self.classes)), self.unimix))
+            return Categorical(unimix_log_probabilities(outputs.unflatten(-1, (self.state_size, self.classes)), self.unimix))
         mean, raw_std = outputs.chunk(2, -1)
         return Gaussian(mean, F.softplus(raw_std) + self.min_std)
 
@@ -166,10 +167,7 @@ class RSSM(nn.Module):
 
 
 def stack_distributions(distributions: Sequence[LatentDistribution]) -> LatentDistribution:
-    """Per-step distributions (all of one kind) stacked along a new leading time axis."""
-    if isinstance(distributions[0], Categorical):
-        return Categorical(torch.stack([d.logits for d in distributions if isinstance(d, Categorical)]))
-    return Gaussian(
-        torch.stack([d.mean for d in distributions if isinstance(d, Gaussian)]),
-        torch.stack([d.std for d in distributions if isinstance(d, Gaussian)]),
-    )
+    """Per-step distributions (all of one kind) stacked along a new leading time axis, field by field."""
+    kind = type(distributions[0])
+    assert all(type(distribution) is kind for distribution in distributions), "distributions of different kinds"
+    return kind(*(torch.stack([getattr(d, field.name) for d in distributions]) for field in fields(kind)))

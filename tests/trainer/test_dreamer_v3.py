@@ -13,7 +13,7 @@ from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.config import ConfigError
 from minco_cli.trainer.networks import ScalarHead, TwoHotHead
 from minco_cli.trainer.presets import resolve_config
-from minco_cli.trainer.rssm import RSSM, Categorical, unimix_logits
+from minco_cli.trainer.rssm import RSSM, Categorical, unimix_log_probabilities
 from minco_cli.trainer.world_model import WorldModel
 
 # ---- discrete latents ------------------------------------------------------------------------
@@ -21,7 +21,7 @@ from minco_cli.trainer.world_model import WorldModel
 
 def test_unimix_mixes_one_percent_of_the_uniform_distribution_in():
     logits = torch.tensor([[0.0, math.log(3.0)]])  # softmax: 1/4, 3/4
-    mixed = unimix_logits(logits, 0.01).exp()
+    mixed = unimix_log_probabilities(logits, 0.01).exp()
     torch.testing.assert_close(mixed, torch.tensor([[0.99 * 0.25 + 0.005, 0.99 * 0.75 + 0.005]]))
 
 
@@ -59,9 +59,9 @@ def test_a_discrete_rssm_filters_one_hot_states():
     one_hot = rollout.state.detach().reshape(5, 2, 3, 4)
     torch.testing.assert_close(one_hot, one_hot.round(), rtol=0, atol=1e-6)
     torch.testing.assert_close(one_hot.round().sum(-1), torch.ones(5, 2, 3))
-    assert isinstance(rollout.prior, Categorical) and rollout.prior.logits.shape == (5, 2, 3, 4)
+    assert isinstance(rollout.prior, Categorical) and rollout.prior.log_probabilities.shape == (5, 2, 3, 4)
     # every class keeps at least the unimix share
-    assert rollout.prior.logits.exp().min().item() >= 0.01 / 4 - 1e-7
+    assert rollout.prior.log_probabilities.exp().min().item() >= 0.01 / 4 - 1e-7
 
 
 # ---- symlog two-hot heads -----------------------------------------------------------------------
