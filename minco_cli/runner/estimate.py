@@ -64,7 +64,8 @@ def job_seconds(job: Job, timing: Mapping[str, Any]) -> float:
     schedule, env = job.config["schedule"], job.config["env"]
     rounds = schedule["total_env_steps"] // schedule["train_every_env_steps"]
     scale = (schedule["batch_size"] * schedule["sequence_length"]) / (timing["batch_size"] * timing["sequence_length"])
-    gradient = rounds * schedule["train_steps"] * timing["seconds_per_gradient_step"] * scale
+    gradient_steps = rounds * schedule["train_steps"] + schedule.get("model_warmup_steps", 0)
+    gradient = gradient_steps * timing["seconds_per_gradient_step"] * scale
     actions = schedule["total_env_steps"] // env["action_repeat"] * timing["seconds_per_action"]
     return gradient + actions
 

@@ -68,8 +68,12 @@ class Agent(nn.Module):
     def batch_to_device(self, arrays: dict[str, np.ndarray]) -> Batch:
         return Batch(**{name: torch.as_tensor(value, device=self.device) for name, value in arrays.items()})
 
-    def train_step(self, batch: Batch, agent_step: int, diagnose: bool = False) -> dict[str, float]:
-        """One world-model update, then one actor and one value update; returns scalar metrics."""
+    def train_step(self, batch: Batch, agent_step: int, diagnose: bool = False, train_actor: bool = True) -> dict[str, float]:
+        """One world-model update, then one actor and one value update; returns scalar metrics.
+
+        With ``train_actor`` False (``schedule.model_warmup_steps``) the actor is left as it is: the
+        imagination that gives the value its targets is rolled out without a gradient graph.
+        """
         config = self.config
         with self.autocast():
             fit = self._fit_reward_adversary if self.adversary_optimizer is not None else None
@@ -91,20 +95,17 @@ class Agent(nn.Module):
             self.dual_optimizer.step()
 
         start = self.world_model.imagination_start(output)
-        with self.autocast():
+        with self.autocast(), torch.set_grad_enabled(train_actor):
             imagination = self.behavior.actor_loss(self.world_model, self.world_model.model_parameters(), start)
-        self._optimise(self.actor_optimizer, imagination.actor_loss, [list(self.behavior.actor.parameters())])
+        if train_actor:
+            self._optimise(self.actor_optimizer, imagination.actor_loss, [list(self.behavior.actor.parameters())])
         with self.autocast():
             value_loss = self.behavior.value_loss(imagination.latent, imagination.returns)
         self._optimise(self.value_optimizer, value_loss, [self.behavior.critic_parameters()])
-        behaviour_metrics = _scalars(
-            {
-                "loss/actor": imagination.actor_loss,
-                "loss/value": value_loss,
-                "action_entropy": imagination.action_entropy,
-                "imagined_return": imagination.returns.mean(),
-            }
-        )
+        behaviour = {"loss/value": value_loss, "action_entropy": imagination.action_entropy, "imagined_return": imagination.returns.mean()}
+        if train_actor:
+            behaviour["loss/actor"] = imagination.actor_loss
+        behaviour_metrics = _scalars(behaviour)
         _check_finite(behaviour_metrics, agent_step)
         return {**metrics, **behaviour_metrics}
 

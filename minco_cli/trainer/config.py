@@ -169,6 +169,10 @@ class ScheduleConfig(_Section):
     eval_every_env_steps: PositiveInt = 10_000
     eval_episodes: PositiveInt = Field(1, description="episodes per evaluation (authors: 1)")
     checkpoint_every_env_steps: PositiveInt = Field(10_000, description="checkpoints are taken at the first episode end past each multiple")
+    model_warmup_steps: NonNegativeInt = Field(
+        0, description="gradient steps of the world model and the value, not the actor, on the prefill data before "
+        "the policy phase (not in the authors' code; Dreamer's own code pretrains 100 steps); 0: none, as the authors",
+    )
 
 
 class ReplayConfig(_Section):
@@ -187,6 +191,10 @@ class ReplayConfig(_Section):
         "so its next attempt starts over"
     )
 
+
+# Settings added after results were made, and their defaults: ``config.json`` leaves each out while
+# it is at its default, so the configs and job hashes of those results stay valid.
+LATER_SETTINGS_DEFAULTS: dict[str, Any] = {"schedule.model_warmup_steps": 0}
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
 # changing one never trains a finished run again, and a run resumes under a new value.
@@ -431,6 +439,11 @@ class RunConfig(_Section):
             del tree["hrssm"]
         if self.dreamer_v3 == DreamerV3Config():
             del tree["dreamer_v3"]
+        # and single settings added later, while at their default
+        for key, default in LATER_SETTINGS_DEFAULTS.items():
+            section, leaf = key.split(".")
+            if tree[section][leaf] == default:
+                del tree[section][leaf]
         return tree
 
     def settings_tree(self) -> dict[str, Any]:

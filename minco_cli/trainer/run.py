@@ -164,6 +164,8 @@ class _Run:
         while stored < target:
             stored += self.play_episode(prefill=True)
             self.report_progress(prefill_env_step=min(stored, target) * self.repeat)
+        if self.config.schedule.model_warmup_steps:
+            self.train_round(self.config.schedule.model_warmup_steps, train_actor=False)
         self.loop.prefilled = True
         self.checkpoint()
 
@@ -207,23 +209,28 @@ class _Run:
             self.evaluate()
             self.loop.next_eval += self.config.schedule.eval_every_env_steps // self.repeat
 
-    def train_round(self) -> None:
+    def train_round(self, steps: int | None = None, train_actor: bool = True) -> None:
+        """``steps`` gradient steps (default ``schedule.train_steps``) and one ``train`` line of their
+        averages; a round with ``train_actor`` False is the model warm-up, logged as ``phase: warmup``."""
         schedule = self.config.schedule
+        steps = steps or schedule.train_steps
         diagnose_every = self.config.diagnostics.grad_cosine_every
         totals: dict[str, float] = {}
         cosines: list[float] = []
-        for step in range(schedule.train_steps):
+        for step in range(steps):
             arrays = self.replay.sample(schedule.batch_size, schedule.sequence_length, self.rng)
             diagnose = diagnose_every > 0 and step % diagnose_every == 0
-            metrics = self.agent.train_step(self.agent.batch_to_device(arrays), self.loop.agent_step, diagnose)
+            metrics = self.agent.train_step(self.agent.batch_to_device(arrays), self.loop.agent_step, diagnose, train_actor)
             cosine = metrics.pop("grad_cosine", None)
             if cosine is not None:
                 cosines.append(cosine)
             for name, value in metrics.items():
                 totals[name] = totals.get(name, 0.0) + value
-        averages: dict[str, float | list[float]] = {name: value / schedule.train_steps for name, value in totals.items()}
+        averages: dict[str, Any] = {name: value / steps for name, value in totals.items()}
         if cosines:
             averages["grad_cosine"] = cosines
+        if not train_actor:
+            averages["phase"] = "warmup"
         self.log("train", **averages)
         self.report_progress()
 

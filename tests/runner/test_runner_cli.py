@@ -6,6 +6,7 @@ import sqlite3
 import time
 from contextlib import closing
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from cli_app import app
@@ -13,7 +14,7 @@ from runner_helpers import JOBS, toy_recipe
 from typer.testing import CliRunner
 
 from minco_cli.runner.api import plan
-from minco_cli.runner.estimate import save_timings
+from minco_cli.runner.estimate import job_seconds, save_timings
 from minco_cli.runner.overrides import parse_selection
 
 cli = CliRunner(env={"COLUMNS": "400"})  # no wrapping of long messages and paths
@@ -215,3 +216,12 @@ def test_backend_mistakes_are_command_line_errors(write_recipe, tmp_path: Path, 
     share = cli.invoke(app, ["run", recipe, "--results", str(tmp_path), "--gpus-per-job", "1.5"])
     assert share.exit_code == 2 and "--gpus-per-job takes a share of one GPU (<= 1) or whole GPUs, got 1.5" in share.output
     assert not (tmp_path / "queue.sqlite").exists()
+
+
+def test_the_estimate_counts_model_warmup_steps() -> None:
+    timing = {"batch_size": 50, "sequence_length": 50, "seconds_per_gradient_step": 2.0, "seconds_per_action": 0.0}
+    schedule = {"total_env_steps": 10_000, "train_every_env_steps": 1000, "train_steps": 100, "batch_size": 50, "sequence_length": 50}
+    job = SimpleNamespace(config={"schedule": schedule, "env": {"action_repeat": 2}})
+    assert job_seconds(job, timing) == 10 * 100 * 2.0
+    job.config["schedule"] = {**schedule, "model_warmup_steps": 300}
+    assert job_seconds(job, timing) == (10 * 100 + 300) * 2.0

@@ -3,9 +3,11 @@
 import json
 
 import pytest
+import torch
 
 from minco_cli.trainer import losses
-from minco_cli.trainer.config import ConfigError
+from minco_cli.trainer.agent import Agent
+from minco_cli.trainer.config import ConfigError, config_from_dict
 from minco_cli.trainer.errors import TrainingError
 from minco_cli.trainer.run import train
 from trainer_helpers import run_records
@@ -69,3 +71,33 @@ def test_a_directory_of_another_config_is_refused(tiny_config, tmp_path):
     train(tiny_config("repo"), tmp_path, stop_at_env_step=40)
     with pytest.raises(ConfigError, match="different config.*kl.target_kl"):
         train(tiny_config("repo", **{"kl.target_kl": 1.0}), tmp_path)
+
+
+def test_a_warmup_step_trains_model_and_value_but_not_the_actor(tiny_config, make_batch):
+    config = tiny_config("minco")
+    agent = Agent(config, 2, torch.device("cpu"))
+    before = {name: value.clone() for name, value in agent.state_dict().items()}
+    metrics = agent.train_step(agent.batch_to_device(vars(make_batch(steps=config.schedule.sequence_length))), 0, train_actor=False)
+    changed = {name for name, value in agent.state_dict().items() if not torch.equal(value, before[name])}
+    assert "loss/value" in metrics and "loss/model" in metrics and "loss/actor" not in metrics
+    assert any(name.startswith("behavior.actor.") for name in before)
+    assert not {name for name in changed if name.startswith("behavior.actor.")}
+    assert {name for name in changed if name.startswith("behavior.value.")}
+    assert {name for name in changed if name.startswith("world_model.encoder.")}
+
+
+def test_model_warmup_is_one_train_line_before_the_policy_phase_and_resumes_exactly(tiny_config, tmp_path, killed_and_resumed):
+    config = tiny_config("minco", **{"schedule.model_warmup_steps": 3})
+    train(config, tmp_path / "straight")
+    reference = run_records(tmp_path / "straight")
+    train_lines = [record for record in reference if record["kind"] == "train"]
+    assert train_lines[0]["phase"] == "warmup" and train_lines[0]["env_step"] == 0
+    assert "loss/value" in train_lines[0] and "loss/actor" not in train_lines[0]
+    assert not any("phase" in record for record in train_lines[1:])
+    assert json.loads((tmp_path / "straight" / "config.json").read_text())["schedule"]["model_warmup_steps"] == 3
+    assert killed_and_resumed(config, tmp_path / "crashed") == reference
+
+
+def test_model_warmup_at_its_default_is_left_out_of_config_json(tiny_config):
+    assert "model_warmup_steps" not in tiny_config("minco").to_dict()["schedule"]
+    assert config_from_dict(tiny_config("minco").to_dict()).schedule.model_warmup_steps == 0
