@@ -145,6 +145,10 @@ class BehaviorConfig(_Section):
     action_samples: PositiveInt = Field(
         100, description="samples used for the tanh-Gaussian's entropy and mode (authors: 100)"
     )
+    policy: Literal["learned", "uniform_random"] = Field(
+        "learned", description="learned: the actor, trained as above; uniform_random: uniformly random actions "
+        "in training and evaluation and no gradient steps (the `random` preset, the return others are read against)",
+    )
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
@@ -194,7 +198,7 @@ class ReplayConfig(_Section):
 
 # Settings added after results were made, and their defaults: ``config.json`` leaves each out while
 # it is at its default, so the configs and job hashes of those results stay valid.
-LATER_SETTINGS_DEFAULTS: dict[str, Any] = {"schedule.model_warmup_steps": 0}
+LATER_SETTINGS_DEFAULTS: dict[str, Any] = {"schedule.model_warmup_steps": 0, "behavior.policy": "learned"}
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
 # changing one never trains a finished run again, and a run resumes under a new value.

@@ -224,6 +224,9 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     "denoised-mdp": ("Denoised MDP: action-conditioned x and action-free y parts, policy on x, KL_y weighted beta", _DENOISED_MDP),
     "hrssm": ("HRSSM: masked online branch, EMA target, latent reconstruction and bisimulation (on this Dreamer backbone)", _HRSSM),
+    # Not a method of the paper: the reference row every return is read against (what `learning_check.py`
+    # compares with); it acts uniformly at random in training and evaluation and takes no gradient step.
+    "random": ("Uniformly random actions, no training: the return a method must beat", {"behavior.policy": "uniform_random", "loss.probe_decoder": False}),
 }
 
 # Table II: (a, b, c) of beta = min(10^(a t - b), c), t = agent step. Keyed by DMC "domain-task";

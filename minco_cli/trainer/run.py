@@ -28,7 +28,7 @@ import torch
 from minco_cli.atomic import atomic_write, atomic_write_json, remove_stale_temporaries
 from minco_cli.envs import make_env
 
-from .agent import Agent
+from .agent import Agent, PolicyState
 from .config import UNHASHED_SETTINGS, ConfigError, RunConfig, config_from_dict, total_frames
 from .errors import TrainingError
 from .replay import SequenceReplay
@@ -79,6 +79,7 @@ class _Run:
         self.eval_env = make_env(config.env, seed=config.seed, mode="eval")
         self.action_dim = self.env.action_dim
         self.agent = Agent(config, self.action_dim, self.device)
+        self.random_policy = config.behavior.policy == "uniform_random"
         capacity = config.replay.capacity or total_frames(config)
         self.replay = SequenceReplay(
             capacity, self.env.observation_shape, self.action_dim, config.replay.storage, run_dir / "replay", config.replay.sampling
@@ -164,7 +165,7 @@ class _Run:
         while stored < target:
             stored += self.play_episode(prefill=True)
             self.report_progress(prefill_env_step=min(stored, target) * self.repeat)
-        if self.config.schedule.model_warmup_steps:
+        if self.config.schedule.model_warmup_steps and not self.random_policy:
             self.train_round(self.config.schedule.model_warmup_steps, train_actor=False)
         self.loop.prefilled = True
         self.checkpoint()
@@ -182,10 +183,10 @@ class _Run:
         episode_return, length, done = 0.0, 0, False
         while not done and (prefill or loop.agent_step < self.total_agent_steps):
             if prefill:
-                action = self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
+                action = self.random_action()
             else:
                 self.train_and_evaluate_if_due()
-                action, policy_state = self.agent.act(frame, policy_state, explore=True)
+                action, policy_state = self.act(frame, policy_state, explore=True)
                 loop.agent_step += 1
             next_frame, reward, terminated, truncated, _ = self.env.step(action)
             self.replay.add(frame, action, reward, is_last=False)
@@ -197,8 +198,20 @@ class _Run:
         self.log("episode", phase="prefill" if prefill else "train", length=length, **{"return": episode_return})
         return length
 
+    def random_action(self) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
+
+    def act(self, frame: np.ndarray, policy_state: PolicyState, explore: bool) -> tuple[np.ndarray, PolicyState]:
+        """The agent's action, or a uniformly random one under ``behavior.policy: uniform_random``."""
+        if self.random_policy:
+            return self.random_action(), policy_state
+        return self.agent.act(frame, policy_state, explore)
+
     def train_and_evaluate_if_due(self) -> None:
         loop = self.loop
+        if self.random_policy:
+            self.evaluate_if_due()
+            return
         if loop.agent_step >= loop.next_train:
             self.train_round()
             loop.next_train += self.config.schedule.train_every_env_steps // self.repeat
@@ -243,7 +256,7 @@ class _Run:
             policy_state = self.agent.initial_policy_state()
             episode_return, success, done = 0.0, False, False
             while not done:
-                action, policy_state = self.agent.act(frame, policy_state, explore=False)
+                action, policy_state = self.act(frame, policy_state, explore=False)
                 frame, reward, terminated, truncated, info = self.eval_env.step(action)
                 episode_return += reward
                 success = success or bool(info.get("success", False))

@@ -101,3 +101,19 @@ def test_model_warmup_is_one_train_line_before_the_policy_phase_and_resumes_exac
 def test_model_warmup_at_its_default_is_left_out_of_config_json(tiny_config):
     assert "model_warmup_steps" not in tiny_config("minco").to_dict()["schedule"]
     assert config_from_dict(tiny_config("minco").to_dict()).schedule.model_warmup_steps == 0
+
+
+def test_the_random_preset_acts_uniformly_takes_no_gradient_step_and_resumes_exactly(tiny_config, tmp_path, killed_and_resumed):
+    config = tiny_config("random")
+    assert config.behavior.policy == "uniform_random" and config.to_dict()["behavior"]["policy"] == "uniform_random"
+    summary = train(config, tmp_path / "straight")
+    records = run_records(tmp_path / "straight")
+    assert summary["status"] == "done" and not [record for record in records if record["kind"] == "train"]
+    evals = [record for record in records if record["kind"] == "eval"]
+    assert [record["env_step"] for record in evals] == [0, 40, 80, 120, 160]
+    assert len({round(record["eval_return"], 6) for record in evals}) > 1
+    state = torch.load(tmp_path / "straight" / "checkpoint" / "state.pt", weights_only=False)["agent"]
+    torch.manual_seed(config.seed)  # as the run seeds itself before building its agent
+    fresh = Agent(config, 2, torch.device("cpu")).state_dict()
+    assert all(torch.equal(value, fresh[name]) for name, value in state.items())
+    assert killed_and_resumed(config, tmp_path / "crashed") == records
