@@ -219,7 +219,8 @@ def build_hparams_table(runs: Sequence[Run], paper: PaperNumbers | None) -> Grid
     """
     by_row: dict[tuple[str, Setting], list[Run]] = defaultdict(list)
     for run in runs:
-        if run.setting("kl.schedule") == "tvd":
+        # the random preset carries the default KL settings but trains nothing
+        if run.setting("kl.schedule") == "tvd" and run.setting("behavior.policy") != "uniform_random":
             by_row[(run.task, setting_of(run))].append(run)
     if not by_row:
         return None

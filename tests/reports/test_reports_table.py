@@ -109,6 +109,19 @@ def test_hparams_table_reads_configs_and_compares_with_table2(paper_grid: Path) 
     assert cheetah[5:8] == ["8e-05", "5", "0.007"] and cheetah[-1] == "no"
 
 
+def test_the_random_preset_is_a_column_of_the_main_table_but_not_a_row_of_table2(tmp_path: Path) -> None:
+    write_runs(tmp_path, constant_runs("minco", "dmc_distracted:cartpole-balance", [600.0, 620.0]))
+    write_runs(tmp_path, constant_runs("random", "dmc_distracted:cartpole-balance", [300.0, 320.0],
+                                       kl={"schedule": "tvd", "a": 8e-5, "b": 4.0, "c": 0.0025},
+                                       settings={"behavior.policy": "uniform_random"}))
+    tables = table_report(tmp_path, include_paper=False, bootstrap_reps=TEST_REPS).tables
+    main = _table(tables, "main-dmc")
+    assert [column for group in main.groups for column in group.columns][-2:] == ["minco", "random"]
+    assert _cell(main, "cartpole-balance", "Distracted DMC", "random").mean == pytest.approx(310.0)
+    hparams = _table(tables, "hparams")
+    assert len(hparams.rows) == 1  # minco's (a, b, c) only, not the ones the random runs carry
+
+
 def test_aggregate_tables_per_suite(paper_grid: Path) -> None:
     tables = table_report(paper_grid, bootstrap_reps=TEST_REPS).tables
     assert [table.name for table in tables if table.name.startswith("aggregate")] == [
