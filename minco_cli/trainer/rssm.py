@@ -147,12 +147,17 @@ class RSSM(nn.Module):
         """
         belief, state = self.initial(actions.shape[1], actions.device)
         keeps: Sequence[torch.Tensor | None] = [None] * len(actions) if is_first is None else (1.0 - is_first).unsqueeze(-1).unbind(0)
+        # the embedding's share of the posterior's first layer for every step in one matmul; each step
+        # adds only the belief's share (the sum posterior() takes, in another order)
+        first_layer = self.posterior_net[0]
+        belief_weight, embedding_weight = first_layer.weight.split([self.belief_size, embeddings.shape[-1]], 1)
+        embedded = F.linear(embeddings, embedding_weight, first_layer.bias)
         beliefs, states, priors, posteriors = [], [], [], []
-        for action, embedding, keep in zip(actions.unbind(0), embeddings.unbind(0), keeps):
+        for action, embedding_share, keep in zip(actions.unbind(0), embedded.unbind(0), keeps):
             if keep is not None:
                 belief, state, action = belief * keep, state * keep, action * keep
             belief, prior = self.transition(belief, state, action)
-            posterior = self.posterior(belief, embedding)
+            posterior = self._distribution(self.posterior_net[1:], F.linear(belief, belief_weight) + embedding_share)
             state = posterior.sample()
             beliefs.append(belief)
             states.append(state)
@@ -164,6 +169,29 @@ class RSSM(nn.Module):
             prior=stack_distributions(priors),
             posterior=stack_distributions(posteriors),
         )
+
+
+def observe_views(
+    rssm: RSSM, embeddings: Sequence[torch.Tensor], actions: torch.Tensor, is_first: torch.Tensor | None = None
+) -> list[Rollout]:
+    """``rssm.observe`` of each view's embeddings (the same actions and episode starts), filtered as one
+    batch: a step of the filter at batch V x B costs little more than one at B, and there are V
+    times fewer of them. Each view draws its own noise, as when filtered alone."""
+    views = len(embeddings)
+    if views == 1:
+        return [rssm.observe(embeddings[0], actions, is_first)]
+    rollout = rssm.observe(torch.cat(list(embeddings), 1), actions.repeat(1, views, 1), None if is_first is None else is_first.repeat(1, views))
+    assert rollout.posterior is not None
+    beliefs, states = rollout.belief.chunk(views, 1), rollout.state.chunk(views, 1)
+    priors, posteriors = chunk_distribution(rollout.prior, views), chunk_distribution(rollout.posterior, views)
+    return [Rollout(*parts) for parts in zip(beliefs, states, priors, posteriors)]
+
+
+def chunk_distribution(distribution: LatentDistribution, chunks: int) -> list[LatentDistribution]:
+    """A time-major (T, B, ...) distribution split into ``chunks`` along the batch axis."""
+    kind = type(distribution)
+    per_field = [getattr(distribution, field.name).chunk(chunks, 1) for field in fields(kind)]
+    return [kind(*parts) for parts in zip(*per_field)]
 
 
 def stack_distributions(distributions: Sequence[LatentDistribution]) -> LatentDistribution:

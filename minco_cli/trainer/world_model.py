@@ -25,7 +25,7 @@ from .branches import BranchState, ImaginedTrajectory, MaskedDecoder, Policy, co
 from .config import AugmentationConfig, DreamerV3Config, KLConfig, LossConfig, NetworkConfig, RunConfig, WorldConfig
 from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, TwoHotHead, init_log_beta, mlp, scalar_head
 from .behavior import frozen
-from .rssm import RSSM, LatentDistribution, Rollout
+from .rssm import RSSM, LatentDistribution, Rollout, observe_views
 
 
 @dataclass
@@ -329,7 +329,7 @@ class WorldModel(nn.Module):
         transition_mask = 1.0 - batch.is_last[:-1]
         filtered_views = range(len(views)) if loss.rssm_views == "both" else range(1)
         rollouts = {
-            name: [rssm.observe(embeddings[name][view][1:], self.branch_action(name, actions), batch.is_last[:-1]) for view in filtered_views]
+            name: observe_views(rssm, [embeddings[name][view][1:] for view in filtered_views], self.branch_action(name, actions), batch.is_last[:-1])
             for name, rssm in self.rssms.items()
         }
         first_view = {name: branch_rollouts[0] for name, branch_rollouts in rollouts.items()}

@@ -15,6 +15,7 @@ import torch
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.networks import Decoder, Encoder
 from minco_cli.trainer.precision import cpu_has_amx, resolve_precision
+from minco_cli.trainer.rssm import RSSM, Gaussian, observe_views
 from minco_cli.trainer.world_model import WorldModel, weighted_total
 
 
@@ -55,6 +56,48 @@ def test_one_batched_encoder_call_equals_one_call_per_view():
     batched = encoder(torch.cat(views, 1)).chunk(2, 1)
     for together, alone in zip(batched, (encoder(view) for view in views)):
         torch.testing.assert_close(together, alone, rtol=1e-5, atol=1e-6)
+
+
+def _plain_observe(rssm, embeddings, actions, is_first):
+    """The filter as written in the paper: each step's posterior from concat(belief, embedding)."""
+    belief, state = rssm.initial(actions.shape[1], actions.device)
+    beliefs, prior_means, means = [], [], []
+    for action, embedding, first in zip(actions, embeddings, is_first):
+        keep = (1.0 - first).unsqueeze(-1)
+        belief, prior = rssm.transition(belief * keep, state * keep, action * keep)
+        posterior = rssm.posterior(belief, embedding)
+        state = posterior.mean
+        beliefs.append(belief)
+        prior_means.append(prior.mean)
+        means.append(posterior.mean)
+    return torch.stack(beliefs), torch.stack(prior_means), torch.stack(means)
+
+
+@pytest.mark.parametrize("views", [1, 2])
+def test_filtering_views_as_one_batch_with_the_embedding_share_precomputed_matches_the_plain_filter(monkeypatch, views):
+    torch.manual_seed(0)
+    rssm = RSSM(action_dim=2, embedding_size=24, belief_size=16, state_size=4, hidden_size=12)
+    embeddings = [torch.randn(6, 3, 24, requires_grad=True) for _ in range(views)]
+    actions = torch.rand(6, 3, 2) * 2 - 1
+    is_first = torch.zeros(6, 3)
+    is_first[3, 1] = 1.0  # a sequence that enters a new episode
+    monkeypatch.setattr(Gaussian, "sample", lambda self: self.mean)  # the noise is the only difference left
+    fast = observe_views(rssm, embeddings, actions, is_first)
+    assert len(fast) == views
+    fast_loss = sum(rollout.belief.square().sum() + rollout.prior.mean.sum() + rollout.posterior.std.sum() + rollout.posterior.mean.square().sum() for rollout in fast)
+    fast_gradients = torch.autograd.grad(fast_loss, [*embeddings, *rssm.parameters()])
+    plain_loss = 0.0
+    for embedding, rollout in zip(embeddings, fast):
+        beliefs, prior_means, means = _plain_observe(rssm, embedding, actions, is_first)
+        torch.testing.assert_close(rollout.belief, beliefs, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(rollout.prior.mean, prior_means, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(rollout.posterior.mean, means, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(rollout.state, means)
+        stds = torch.stack([rssm.posterior(belief, step_embedding).std for belief, step_embedding in zip(beliefs, embedding)])
+        plain_loss = plain_loss + beliefs.square().sum() + prior_means.sum() + stds.sum() + means.square().sum()
+    plain_gradients = torch.autograd.grad(plain_loss, [*embeddings, *rssm.parameters()])
+    for fast_gradient, plain_gradient in zip(fast_gradients, plain_gradients):
+        torch.testing.assert_close(fast_gradient, plain_gradient, rtol=1e-4, atol=1e-6)
 
 
 def _train(config, batch, fast: bool, steps: int = 3):

@@ -112,9 +112,9 @@ def test_two_views_differ_and_each_keeps_one_shift_along_time(tiny_config):
 def test_rssm_views_first_filters_only_view_one(tiny_config, make_batch):
     both = WorldModel.from_config(tiny_config("minco"), action_dim=2)
     first_only = WorldModel.from_config(tiny_config("minco", **{"loss.rssm_views": "first"}), action_dim=2)
-    calls = []
+    filtered_widths = []
     for model in (both, first_only):
         original = model.rssm.observe
-        model.rssm.observe = lambda *args, _o=original: calls.append(1) or _o(*args)
-        model.losses(make_batch(), agent_step=0)
-    assert len(calls) == 3  # two for "both", one for "first"
+        model.rssm.observe = lambda embeddings, *args, _o=original: filtered_widths.append(embeddings.shape[1]) or _o(embeddings, *args)
+        model.losses(make_batch(batch=3), agent_step=0)
+    assert filtered_widths == [6, 3]  # "both": the two views as one batch; "first": view one alone
