@@ -102,7 +102,13 @@ class Agent(nn.Module):
         with self.autocast():
             value_loss = self.behavior.value_loss(imagination.latent, imagination.returns)
         self._optimise(self.value_optimizer, value_loss, [self.behavior.critic_parameters()])
-        behaviour = {"loss/value": value_loss, "action_entropy": imagination.action_entropy, "imagined_return": imagination.returns.mean()}
+        behaviour = {
+            "loss/value": value_loss,
+            "action_entropy": imagination.action_entropy,
+            "action_std": imagination.action_std,
+            "action_mean_magnitude": imagination.action_mean_magnitude,
+            "imagined_return": imagination.returns.mean(),
+        }
         if train_actor:
             behaviour["loss/actor"] = imagination.actor_loss
         behaviour_metrics = _scalars(behaviour)

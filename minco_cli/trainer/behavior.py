@@ -34,6 +34,10 @@ class Imagination:
     returns: torch.Tensor
     latent: torch.Tensor  # (H - 1, N, policy latent): the imagined states as the actor and value see them
     action_entropy: torch.Tensor
+    # the policy's Gaussian before the tanh, averaged over the imagined states: a falling entropy is a
+    # narrowing std or a mean pushed into the tanh's flat tails (|mean| > 2: actions within 0.04 of +-1)
+    action_std: torch.Tensor
+    action_mean_magnitude: torch.Tensor
 
 
 class PolicyInput(nn.Module):
@@ -138,7 +142,9 @@ class ActorCritic(nn.Module):
         else:
             scale = self.return_scale.update(returns)
             loss = L.normalised_actor_loss(returns, values[:-1], scale, entropy, config.action_entropy_scale)
-        return Imagination(loss, returns, latent, entropy.mean().detach())
+        with torch.no_grad():
+            mean, std = self.actor.gaussian(features)
+        return Imagination(loss, returns, latent, entropy.mean().detach(), std.mean(), mean.abs().mean())
 
     def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input

@@ -25,7 +25,8 @@ def test_tiny_run_writes_config_metrics_checkpoint_and_summary(tiny_config, tmp_
     evals = [r for r in lines if r["kind"] == "eval"]
     assert [r["env_step"] for r in evals] == [0, 40, 80, 120, 160]
     train_lines = [r for r in lines if r["kind"] == "train"]
-    assert {"loss/simsiam", "loss/kl", "loss/inverse_dynamics", "loss/probe", "loss/actor", "kl_weight"} <= set(train_lines[0])
+    assert {"loss/simsiam", "loss/kl", "loss/inverse_dynamics", "loss/probe", "loss/actor", "kl_weight", "action_std", "action_mean_magnitude"} <= set(train_lines[0])
+    assert train_lines[0]["action_std"] > config.behavior.actor_min_std
     assert train_lines[0]["kl_weight"] == pytest.approx(10**-config.kl.b)
     assert all(len(r["grad_cosine"]) == config.schedule.train_steps for r in train_lines)
     progress = json.loads((tmp_path / "progress.json").read_text())
