@@ -1,11 +1,11 @@
-# Quickstart: MInCo vs Dreamer on distracted cartpole swing-up, with the shared natural clips.
-# 2 methods x 1 task x 2 seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in at most
-# 15 minutes (measured: 4,000 steps took 5 min 46 s for all 4 jobs; 6,000 take about 9). The
-# budget is far from the paper's (1M steps): it shows the pipeline end to end, not the paper's
-# returns. `minco run` (no argument) runs this recipe.
+# Quickstart: MInCo vs Dreamer on distracted cartpole swing-up, with the shared natural clips, beside
+# a uniformly random policy (the `random` preset: no training) as the reference row and line.
+# 3 methods x 1 task x 2 seeds = 6 jobs; with 2 workers on 2 CPU cores they finish in about
+# 15 minutes (the random jobs only step and render). The budget is far from the paper's (1M steps):
+# it shows the pipeline end to end, not the paper's returns. `minco run` (no argument) runs this recipe.
 name: quickstart
-description: MInCo vs Dreamer on Distracted DMC cartpole-swingup, reduced budget (about 9 min on 2 CPU cores)
-methods: [minco, dreamer]
+description: MInCo vs Dreamer vs a random policy on Distracted DMC cartpole-swingup, reduced budget (about 15 min on 2 CPU cores)
+methods: [minco, dreamer, random]
 tasks: [dmc_distracted:cartpole-swingup]
 seeds: [0, 1]
 # Relative video paths are resolved against the repository root (relative_to: repo), so this
