@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from typing import cast
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -149,7 +151,7 @@ class RSSM(nn.Module):
         keeps: Sequence[torch.Tensor | None] = [None] * len(actions) if is_first is None else (1.0 - is_first).unsqueeze(-1).unbind(0)
         # the embedding's share of the posterior's first layer for every step in one matmul; each step
         # adds only the belief's share (the sum posterior() takes, in another order)
-        first_layer = self.posterior_net[0]
+        first_layer = cast(nn.Linear, self.posterior_net[0])
         belief_weight, embedding_weight = first_layer.weight.split([self.belief_size, embeddings.shape[-1]], 1)
         embedded = F.linear(embeddings, embedding_weight, first_layer.bias)
         beliefs, states, priors, posteriors = [], [], [], []
