@@ -136,7 +136,20 @@ class RSSM(nn.Module):
         return next_belief, self._distribution(self.prior_net, next_belief)
 
     def posterior(self, belief: torch.Tensor, embedding: torch.Tensor) -> LatentDistribution:
-        return self._distribution(self.posterior_net, torch.cat([belief, embedding], -1))
+        return self.posterior_from_share(belief, self.embedding_share(embedding))
+
+    def embedding_share(self, embeddings: torch.Tensor) -> torch.Tensor:
+        """The embedding's share of the posterior's first layer (bias included): the first layer reads
+        concat(belief, embedding), so its output is W_belief belief + (W_embedding embedding + bias), and
+        the filter takes this second part for all steps in one matmul."""
+        first_layer = cast(nn.Linear, self.posterior_net[0])
+        return F.linear(embeddings, first_layer.weight[:, self.belief_size :], first_layer.bias)
+
+    def posterior_from_share(self, belief: torch.Tensor, embedding_share: torch.Tensor) -> LatentDistribution:
+        """The posterior from the belief and :meth:`embedding_share` of the step's embedding."""
+        first_layer = cast(nn.Linear, self.posterior_net[0])
+        hidden = F.linear(belief, first_layer.weight[:, : self.belief_size]) + embedding_share
+        return self._distribution(self.posterior_net[1:], hidden)
 
     def observe(self, embeddings: torch.Tensor, actions: torch.Tensor, is_first: torch.Tensor | None = None) -> Rollout:
         """Filter a sequence: ``actions`` (T, B, A) a_0..a_T-1 and ``embeddings`` (T, B, E) x_1..x_T.
@@ -149,17 +162,12 @@ class RSSM(nn.Module):
         """
         belief, state = self.initial(actions.shape[1], actions.device)
         keeps: Sequence[torch.Tensor | None] = [None] * len(actions) if is_first is None else (1.0 - is_first).unsqueeze(-1).unbind(0)
-        # the embedding's share of the posterior's first layer for every step in one matmul; each step
-        # adds only the belief's share (the sum posterior() takes, in another order)
-        first_layer = cast(nn.Linear, self.posterior_net[0])
-        belief_weight, embedding_weight = first_layer.weight.split([self.belief_size, embeddings.shape[-1]], 1)
-        embedded = F.linear(embeddings, embedding_weight, first_layer.bias)
         beliefs, states, priors, posteriors = [], [], [], []
-        for action, embedding_share, keep in zip(actions.unbind(0), embedded.unbind(0), keeps):
+        for action, embedding_share, keep in zip(actions.unbind(0), self.embedding_share(embeddings).unbind(0), keeps):
             if keep is not None:
                 belief, state, action = belief * keep, state * keep, action * keep
             belief, prior = self.transition(belief, state, action)
-            posterior = self._distribution(self.posterior_net[1:], F.linear(belief, belief_weight) + embedding_share)
+            posterior = self.posterior_from_share(belief, embedding_share)
             state = posterior.sample()
             beliefs.append(belief)
             states.append(state)

@@ -58,6 +58,10 @@ def test_one_batched_encoder_call_equals_one_call_per_view():
         torch.testing.assert_close(together, alone, rtol=1e-5, atol=1e-6)
 
 
+def _plain_posterior(rssm, belief, embedding):
+    return rssm._distribution(rssm.posterior_net, torch.cat([belief, embedding], -1))
+
+
 def _plain_observe(rssm, embeddings, actions, is_first):
     """The filter as written in the paper: each step's posterior from concat(belief, embedding)."""
     belief, state = rssm.initial(actions.shape[1], actions.device)
@@ -65,7 +69,7 @@ def _plain_observe(rssm, embeddings, actions, is_first):
     for action, embedding, first in zip(actions, embeddings, is_first):
         keep = (1.0 - first).unsqueeze(-1)
         belief, prior = rssm.transition(belief * keep, state * keep, action * keep)
-        posterior = rssm.posterior(belief, embedding)
+        posterior = _plain_posterior(rssm, belief, embedding)
         state = posterior.mean
         beliefs.append(belief)
         prior_means.append(prior.mean)
@@ -75,6 +79,7 @@ def _plain_observe(rssm, embeddings, actions, is_first):
 
 @pytest.mark.parametrize("views", [1, 2])
 def test_filtering_views_as_one_batch_with_the_embedding_share_precomputed_matches_the_plain_filter(monkeypatch, views):
+    # rssm.posterior() itself goes through the embedding share: the reference here is the concat form
     torch.manual_seed(0)
     rssm = RSSM(action_dim=2, embedding_size=24, belief_size=16, state_size=4, hidden_size=12)
     embeddings = [torch.randn(6, 3, 24, requires_grad=True) for _ in range(views)]
@@ -93,9 +98,11 @@ def test_filtering_views_as_one_batch_with_the_embedding_share_precomputed_match
         torch.testing.assert_close(rollout.prior.mean, prior_means, rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(rollout.posterior.mean, means, rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(rollout.state, means)
-        stds = torch.stack([rssm.posterior(belief, step_embedding).std for belief, step_embedding in zip(beliefs, embedding)])
+        stds = torch.stack([_plain_posterior(rssm, belief, step_embedding).std for belief, step_embedding in zip(beliefs, embedding)])
         plain_loss = plain_loss + beliefs.square().sum() + prior_means.sum() + stds.sum() + means.square().sum()
     plain_gradients = torch.autograd.grad(plain_loss, [*embeddings, *rssm.parameters()])
+    belief, embedding = torch.randn(3, 16), torch.randn(3, 24)  # the acting filter's posterior() too
+    torch.testing.assert_close(rssm.posterior(belief, embedding).std, _plain_posterior(rssm, belief, embedding).std, rtol=1e-5, atol=1e-6)
     for fast_gradient, plain_gradient in zip(fast_gradients, plain_gradients):
         torch.testing.assert_close(fast_gradient, plain_gradient, rtol=1e-4, atol=1e-6)
 
