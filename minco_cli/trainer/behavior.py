@@ -136,15 +136,14 @@ class ActorCritic(nn.Module):
             with frozen(list(self.value.parameters())):
                 values = self.value(features)
         returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
-        entropy = self.actor.entropy(features)
+        mean, std = self.actor.gaussian(features)
+        entropy = self.actor.entropy(mean, std)
         if self.return_scale is None:
             loss = L.actor_loss(returns, entropy, config.action_entropy_scale)
         else:
             scale = self.return_scale.update(returns)
             loss = L.normalised_actor_loss(returns, values[:-1], scale, entropy, config.action_entropy_scale)
-        with torch.no_grad():
-            mean, std = self.actor.gaussian(features)
-        return Imagination(loss, returns, latent, entropy.mean().detach(), std.mean(), mean.abs().mean())
+        return Imagination(loss, returns, latent, entropy.mean().detach(), std.mean().detach(), mean.abs().mean().detach())
 
     def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input

@@ -202,9 +202,8 @@ class Actor(nn.Module):
         mean = self.mean_scale * torch.tanh(mean / self.mean_scale)
         return mean, F.softplus(raw_std + self.init_std) + self.min_std
 
-    def _candidates(self, latent: torch.Tensor, samples: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """``samples`` reparameterised actions per latent and their log-probabilities."""
-        mean, std = self.gaussian(latent)
+    def _candidates(self, mean: torch.Tensor, std: torch.Tensor, samples: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``samples`` reparameterised actions per (pre-tanh) ``mean`` and ``std`` and their log-probabilities."""
         noise = torch.randn((samples, *mean.shape), dtype=mean.dtype, device=mean.device)
         pre_tanh = mean + std * noise
         return torch.tanh(pre_tanh), tanh_gaussian_log_prob(noise, pre_tanh, std)
@@ -216,13 +215,13 @@ class Actor(nn.Module):
 
     def mode(self, latent: torch.Tensor) -> torch.Tensor:
         """The most likely of ``samples`` sampled actions (the tanh-Gaussian has no closed-form mode)."""
-        candidates, log_prob = self._candidates(latent, self.samples)
+        candidates, log_prob = self._candidates(*self.gaussian(latent), self.samples)
         best = log_prob.argmax(0)
         return candidates.gather(0, best[None, ..., None].expand(1, *candidates.shape[1:])).squeeze(0)
 
-    def entropy(self, latent: torch.Tensor) -> torch.Tensor:
-        """Monte-Carlo entropy estimate per latent, from ``samples`` samples."""
-        return -self._candidates(latent, self.samples)[1].mean(0)
+    def entropy(self, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+        """Monte-Carlo entropy estimate of the policy of :meth:`gaussian`'s ``mean`` and ``std``, from ``samples`` samples."""
+        return -self._candidates(mean, std, self.samples)[1].mean(0)
 
 
 _LOG_2 = math.log(2.0)
