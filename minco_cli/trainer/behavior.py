@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from . import losses as L
-from .branches import BranchState, Imaginer
+from .branches import BranchState, ImaginedTrajectory, Imaginer
 from .config import BehaviorConfig, DreamerV3Config
 from .networks import Actor, TwoHotHead, scalar_head
 
@@ -127,7 +127,9 @@ class ActorCritic(nn.Module):
         config = self.config
         detached = {name: BranchState(branch.belief.detach(), branch.state.detach()) for name, branch in start.items()}
         policy = self.actor if self.input_network is None else _ActorThroughInput(self.actor, self.input_network)
-        with frozen(world_model_parameters):
+        reinforce = config.actor_gradient == "reinforce"
+        # the likelihood-ratio gradient needs no graph through the rollout
+        with frozen(world_model_parameters), torch.set_grad_enabled(torch.is_grad_enabled() and not reinforce):
             trajectory = world_model.imagine(detached, policy, config.horizon - 1)
             latent = trajectory.policy_latent
             # through an input network, values and entropy read detached features (Iso-Dream's
@@ -138,12 +140,29 @@ class ActorCritic(nn.Module):
         returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
         mean, std = self.actor.gaussian(features)
         entropy = self.actor.entropy(mean, std)
-        if self.return_scale is None:
+        if reinforce:
+            loss = self._reinforce_loss(trajectory, latent, values, returns, entropy)
+        elif self.return_scale is None:
             loss = L.actor_loss(returns, entropy, config.action_entropy_scale)
         else:
             scale = self.return_scale.update(returns)
             loss = L.normalised_actor_loss(returns, values[:-1], scale, entropy, config.action_entropy_scale)
         return Imagination(loss, returns, latent, entropy.mean().detach(), std.mean().detach(), mean.abs().mean().detach())
+
+    def _reinforce_loss(
+        self, trajectory: ImaginedTrajectory, latent: torch.Tensor, values: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor
+    ) -> torch.Tensor:
+        """``behavior.actor_gradient: reinforce``: action a_t, taken in state s_t (the start for t = 0),
+        leads to imagined state t + 1, whose return R_t scores it against the baseline v(s_t)."""
+        scored = len(returns)
+        acting = self.features(torch.cat([trajectory.start_policy_latent[None], latent[: scored - 1]])).detach()
+        with torch.no_grad():
+            baseline = torch.cat([self.value(acting[:1]), values[: scored - 1]])
+        log_prob = self.actor.log_prob(*self.actor.gaussian(acting), trajectory.actions[:scored].detach())
+        if self.return_scale is not None:
+            scale = self.return_scale.update(returns)
+            returns, baseline = returns / scale, baseline / scale
+        return L.reinforce_actor_loss(log_prob, returns, baseline, entropy, self.config.action_entropy_scale)
 
     def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input

@@ -69,6 +69,8 @@ class ImaginedTrajectory:
     states: dict[str, BranchState]  # (steps, N, ...) per imagined branch
     policy_latent: torch.Tensor  # (steps, N, policy latent)
     reward: torch.Tensor  # (steps, N)
+    actions: torch.Tensor  # (steps, N, A): action k leads from state k - 1 (the start for k = 0) to imagined state k
+    start_policy_latent: torch.Tensor  # (N, policy latent): what the policy read at the start state
 
 
 class Imaginer(Protocol):

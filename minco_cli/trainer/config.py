@@ -145,6 +145,12 @@ class BehaviorConfig(_Section):
     action_samples: PositiveInt = Field(
         100, description="samples used for the tanh-Gaussian's entropy and mode (authors: 100)"
     )
+    actor_gradient: Literal["dynamics", "reinforce"] = Field(
+        "dynamics", description="dynamics: the actor maximises the lambda-returns by backpropagating through the "
+        "imagined dynamics (Dreamer v1, the authors); reinforce: the likelihood-ratio gradient of the imagined "
+        "actions, weighted by their advantage over the value (DreamerV2's actor_grad: reinforce), no gradient "
+        "through the world model",
+    )
     policy: Literal["learned", "uniform_random"] = Field(
         "learned", description="learned: the actor, trained as above; uniform_random: uniformly random actions "
         "in training and evaluation and no gradient steps (the `random` preset, the return others are read against)",
@@ -198,7 +204,11 @@ class ReplayConfig(_Section):
 
 # Settings added after results were made, and their defaults: ``config.json`` leaves each out while
 # it is at its default, so the configs and job hashes of those results stay valid.
-LATER_SETTINGS_DEFAULTS: dict[str, Any] = {"schedule.model_warmup_steps": 0, "behavior.policy": "learned"}
+LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
+    "schedule.model_warmup_steps": 0,
+    "behavior.policy": "learned",
+    "behavior.actor_gradient": "dynamics",
+}
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
 # changing one never trains a finished run again, and a run resumes under a new value.

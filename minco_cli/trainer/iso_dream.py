@@ -357,4 +357,8 @@ class IsoDreamWorldModel(WorldModel):
         windows = self.noncontrollable_windows(start[NONCONTROLLABLE], steps + 1)
         controllable = {name: state for name, state in start.items() if name != NONCONTROLLABLE}
         trajectory = super().imagine(controllable, _PolicyWithWindows(policy, windows), steps)
-        return replace(trajectory, policy_latent=torch.cat([trajectory.policy_latent, windows[1:]], -1))
+        return replace(
+            trajectory,
+            policy_latent=torch.cat([trajectory.policy_latent, windows[1:]], -1),
+            start_policy_latent=torch.cat([trajectory.start_policy_latent, windows[0]], -1),
+        )

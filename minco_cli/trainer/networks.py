@@ -219,6 +219,12 @@ class Actor(nn.Module):
         best = log_prob.argmax(0)
         return candidates.gather(0, best[None, ..., None].expand(1, *candidates.shape[1:])).squeeze(0)
 
+    def log_prob(self, mean: torch.Tensor, std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """log p(action) under the tanh-Gaussian of :meth:`gaussian`'s ``mean`` and ``std`` (actions within
+        1e-6 of +-1 are moved inside, where atanh is finite)."""
+        pre_tanh = torch.atanh(action.clamp(-1.0 + 1e-6, 1.0 - 1e-6))
+        return tanh_gaussian_log_prob((pre_tanh - mean) / std, pre_tanh, std)
+
     def entropy(self, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
         """Monte-Carlo entropy estimate of the policy of :meth:`gaussian`'s ``mean`` and ``std``, from ``samples`` samples."""
         return -self._candidates(mean, std, self.samples)[1].mean(0)

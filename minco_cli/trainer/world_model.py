@@ -233,8 +233,10 @@ class WorldModel(nn.Module):
         current = dict(start)
         beliefs: dict[str, list[torch.Tensor]] = {name: [] for name in current}
         states: dict[str, list[torch.Tensor]] = {name: [] for name in current}
+        actions = []
         for _ in range(steps):
             action = policy.sample(self.policy_latent(current).detach())
+            actions.append(action)
             for name, before in current.items():
                 belief, prior = self.rssms[name].transition(before.belief, before.state, self.branch_action(name, action))
                 current[name] = BranchState(belief, prior.sample())
@@ -242,7 +244,7 @@ class WorldModel(nn.Module):
                 states[name].append(current[name].state)
         imagined = {name: BranchState(torch.stack(beliefs[name]), torch.stack(states[name])) for name in current}
         reward = self.reward_prediction(imagined, self.world.imagined_reward_branches)
-        return ImaginedTrajectory(imagined, self.policy_latent(imagined), reward)
+        return ImaginedTrajectory(imagined, self.policy_latent(imagined), reward, torch.stack(actions), self.policy_latent(start).detach())
 
     def decode(self, latents: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Images from every branch's latent (``Rollout.latent`` / ``BranchState.latent`` tensors)."""
