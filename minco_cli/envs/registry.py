@@ -70,4 +70,4 @@ def make_env(settings: EnvSettings, *, seed: int, mode: Mode = "train") -> Actio
     """Build the environment for ``settings.task`` with action repeat and time limit applied."""
     suite, task = parse_task_id(settings.task)
     inner = _suite_module(suite).make(task, settings, seed, mode)
-    return ActionRepeat(inner, settings.action_repeat, settings.time_limit)
+    return ActionRepeat(inner, settings.action_repeat, settings.episode_limit(mode))

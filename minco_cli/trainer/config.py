@@ -208,6 +208,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "schedule.model_warmup_steps": 0,
     "behavior.policy": "learned",
     "behavior.actor_gradient": "dynamics",
+    "env.train_time_limit": None,
 }
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
@@ -599,6 +600,8 @@ def consistency_problems(config: RunConfig) -> list[str]:
         problems.append(f"loss.scales has unknown term(s) {unknown}; known: {known}")
     if config.env.action_repeat < 1 or config.env.time_limit < 1:
         return ["env.action_repeat and env.time_limit must be >= 1"]
+    if config.env.train_time_limit is not None and config.env.train_time_limit < config.env.action_repeat:
+        return [f"env.train_time_limit={config.env.train_time_limit} must be >= env.action_repeat={config.env.action_repeat}"]
     schedule = config.schedule
     if schedule.eval_every_env_steps > schedule.total_env_steps:
         problems.append(
@@ -607,11 +610,12 @@ def consistency_problems(config: RunConfig) -> list[str]:
         )
     if schedule.sequence_length < 3:
         problems.append("schedule.sequence_length must be >= 3")
-    min_episode = config.env.time_limit // config.env.action_repeat + 1
+    limit_name = "env.time_limit" if config.env.train_time_limit is None else "env.train_time_limit"
+    min_episode = config.env.episode_limit("train") // config.env.action_repeat + 1
     if schedule.sequence_length > min_episode:
         problems.append(
             f"schedule.sequence_length={schedule.sequence_length} is longer than an episode "
-            f"({min_episode} frames = env.time_limit / env.action_repeat + 1): the first training round may have "
+            f"({min_episode} frames = {limit_name} / env.action_repeat + 1): the first training round may have "
             "only one stored episode"
         )
     if schedule.prefill_env_steps < config.env.action_repeat:
@@ -637,7 +641,7 @@ def total_frames(config: RunConfig) -> int:
     """Upper bound on frames a run stores: every agent step plus one final frame per episode."""
     repeat = config.env.action_repeat
     agent_steps = (config.schedule.total_env_steps + config.schedule.prefill_env_steps) // repeat
-    episode_steps = max(1, config.env.time_limit // repeat)
+    episode_steps = max(1, config.env.episode_limit("train") // repeat)
     # the prefill completes whole episodes, so allow one extra episode
     return agent_steps + episode_steps + agent_steps // episode_steps + 2
 

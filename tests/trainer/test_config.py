@@ -56,6 +56,8 @@ def test_every_preset_resolves():
         ({"loss.representation": "pixels"}, "loss.representation"),
         ({"loss.scales": {"reward": 1.0, "kl": 1.0}}, "no scale for active loss"),
         ({"schedule.sequence_length": 900, "env.time_limit": 100}, "longer than an episode"),
+        ({"schedule.sequence_length": 60, "env.train_time_limit": 100}, r"longer than an episode \(51 frames = env.train_time_limit"),
+        ({"env.train_time_limit": 1}, "env.train_time_limit=1 must be >= env.action_repeat=2"),
         ({"replay.capacity": 10}, "replay.capacity"),
     ],
 )
