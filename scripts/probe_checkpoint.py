@@ -1,0 +1,190 @@
+"""Probes of a checkpointed run, for finding out why an agent does not learn (how the README's
+account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoint/state.pt``
+(its replay must be in it: ``replay.storage: memory``) and changes nothing on disk.
+
+- ``actions``: the world model's imagined lambda-returns from replay states early in an episode
+  (by default the 9th frame of sequences that start an episode) and late in one, for constant actions and for the run's actor: does the model rate what the
+  actor does above doing nothing?
+- ``reward-fit``: a fresh agent of the run's config (``--set`` changes it) trains its world model
+  on the checkpoint's replay, the last stored episode held out, and prints the held-out correlation
+  of predicted and true rewards: how fast does the latent learn the reward?
+- ``actor``: a fresh actor and value of the run's config trained on the checkpoint's frozen world
+  model, then evaluated on the real environment: where does behaviour learning go on that model?
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from minco_cli.envs import make_env
+from minco_cli.runner.overrides import parse_assignments
+from minco_cli.trainer import losses as L
+from minco_cli.trainer.agent import Agent
+from minco_cli.trainer.branches import BranchState, Policy
+from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
+from minco_cli.trainer.run import load_run_config
+
+
+class ConstantPolicy:
+    """Every imagined action is ``value`` in every dimension."""
+
+    def __init__(self, value: float, action_dim: int) -> None:
+        self.value, self.action_dim = value, action_dim
+
+    def sample(self, latent: torch.Tensor) -> torch.Tensor:
+        return torch.full((*latent.shape[:-1], self.action_dim), self.value, device=latent.device)
+
+
+class Probe:
+    """A run's config (with changes), a fresh agent of it and the checkpoint's replay arrays."""
+
+    def __init__(self, run_dir: Path, changes: dict[str, Any]) -> None:
+        tree = load_run_config(run_dir).settings_tree()
+        for key, value in changes.items():
+            set_dotted(tree, key, value)
+        self.config: RunConfig = config_from_dict(tree)
+        self.checkpoint = torch.load(run_dir / "checkpoint" / "state.pt", map_location="cpu", weights_only=False)
+        self.arrays = self.checkpoint["replay"]["arrays"]
+        self.action_dim = self.arrays["actions"].shape[-1]
+        torch.manual_seed(self.config.seed)
+        self.agent = Agent(self.config, self.action_dim, torch.device("cpu"))
+        episode_ids = self.arrays["episode_ids"]
+        starts = np.flatnonzero(np.r_[True, episode_ids[1:] != episode_ids[:-1]])
+        self.position = np.arange(len(episode_ids)) - starts[np.searchsorted(starts, np.arange(len(episode_ids)), "right") - 1]
+
+    def load_world_model(self) -> None:
+        prefix = "world_model."
+        state = {key[len(prefix) :]: value for key, value in self.checkpoint["agent"].items() if key.startswith(prefix)}
+        self.agent.world_model.load_state_dict(state)
+
+    def load_agent(self) -> None:
+        self.agent.load_state_dict(self.checkpoint["agent"])
+
+    def sequence_starts(self, length: int, keep: np.ndarray) -> np.ndarray:
+        """Rows where a sequence of ``length`` stays in one episode and ``keep`` holds at its start."""
+        ids = self.arrays["episode_ids"]
+        rows = np.arange(len(ids) - length + 1)
+        return rows[(ids[rows] == ids[rows + length - 1]) & keep[rows]]
+
+    def batch(self, starts: np.ndarray, length: int) -> Any:
+        rows = starts[None, :] + np.arange(length)[:, None]
+        arrays = {name: self.arrays[name][rows] for name in ("frames", "actions", "rewards")}
+        return self.agent.batch_to_device({**arrays, "is_last": self.arrays["is_last"][rows].astype(np.float32)})
+
+
+def imagined_returns(probe: Probe, batch: Any, policies: dict[str, Policy], step: int) -> dict[str, float]:
+    """Mean lambda-return of each policy's imagination from the filtered state of frame ``step + 1`` of the sequences."""
+    model, behavior, settings = probe.agent.world_model, probe.agent.behavior, probe.config.behavior
+    with torch.no_grad():
+        rollout = model.losses(batch, 0).rollouts
+        start = {name: BranchState(r.belief[step], r.state[step]) for name, r in rollout.items() if name in model.imagined_branches()}
+        returns = {}
+        for name, policy in policies.items():
+            torch.manual_seed(0)
+            trajectory = model.imagine(start, policy, settings.horizon - 1)
+            values = behavior.value(behavior.features(trajectory.policy_latent))
+            lambda_returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], settings.gamma, settings.lambda_)
+            returns[name] = float(lambda_returns[0].mean())
+    return returns
+
+
+def probe_actions(probe: Probe, early_below: int, late_from: int, sequences: int) -> dict[str, dict[str, float]]:
+    probe.load_agent()
+    length, step = probe.config.schedule.sequence_length, 8
+    policies: dict[str, Policy] = {f"constant {value:+.1f}": ConstantPolicy(value, probe.action_dim) for value in (-1.0, 0.0, 1.0)}
+    policies["actor"] = probe.agent.behavior.actor
+    rng = np.random.default_rng(0)
+    result = {}
+    for label, keep in (("early", probe.position < early_below), ("late", probe.position >= late_from)):
+        starts = probe.sequence_starts(length, keep)
+        if len(starts) == 0:
+            raise SystemExit(f"no stored sequence of {length} steps starts {label} in an episode")
+        result[label] = imagined_returns(probe, probe.batch(rng.choice(starts, sequences), length), policies, min(step, length - 2))
+        print(f"{label} states: " + ", ".join(f"{name} {value:.2f}" for name, value in result[label].items()))
+    return result
+
+
+def held_out_correlation(probe: Probe, batch: Any) -> float:
+    with torch.no_grad():
+        model = probe.agent.world_model
+        predicted = model.reward_prediction(model.losses(batch, 0).rollouts).flatten()
+    return float(np.corrcoef(predicted.numpy(), batch.rewards[:-1].flatten().numpy())[0, 1])
+
+
+def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, float]]:
+    length, batch_size = probe.config.schedule.sequence_length, probe.config.schedule.batch_size
+    ids = probe.arrays["episode_ids"]
+    train_starts = probe.sequence_starts(length, ids != ids.max())
+    held_out = probe.sequence_starts(length, ids == ids.max())[:: max(1, length // 8)][:64]
+    held_out_batch, rng, curve = probe.batch(held_out, length), np.random.default_rng(0), []
+    for step in range(1, steps + 1):
+        probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), 0, train_actor=False)
+        if step % every == 0:
+            curve.append((step, held_out_correlation(probe, held_out_batch)))
+            print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}", flush=True)
+    return curve
+
+
+def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
+    probe.load_world_model()
+    agent, length = probe.agent, probe.config.schedule.sequence_length
+    model, behavior = agent.world_model, agent.behavior
+    starts, rng = probe.sequence_starts(length, np.ones(len(probe.position), bool)), np.random.default_rng(0)
+    for step in range(1, steps + 1):
+        with torch.no_grad():
+            output = model.losses(probe.batch(rng.choice(starts, probe.config.schedule.batch_size), length), 0)
+        imagination = behavior.actor_loss(model, model.model_parameters(), model.imagination_start(output))
+        agent._optimise(agent.actor_optimizer, imagination.actor_loss, [list(behavior.actor.parameters())])
+        value_loss = behavior.value_loss(imagination.latent, imagination.returns)
+        agent._optimise(agent.value_optimizer, value_loss, [behavior.critic_parameters()])
+        if step % every == 0:
+            print(f"step {step}: |mean| {imagination.action_mean_magnitude:.2f} std {imagination.action_std:.2f} "
+                  f"imagined return {imagination.returns.mean():.1f}", flush=True)
+    env = make_env(probe.config.env, seed=probe.config.seed, mode="eval")
+    returns = []
+    for episode in range(episodes):
+        frame, _ = env.reset(seed=episode)
+        state, total, done = agent.initial_policy_state(), 0.0, False
+        while not done:
+            action, state = agent.act(frame, state, explore=False)
+            frame, reward, terminated, truncated, _ = env.step(action)
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    env.close()
+    print(f"evaluation returns: {', '.join(f'{value:.1f}' for value in returns)}")
+    return returns
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("probe", choices=["actions", "reward-fit", "actor"])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
+    parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
+    parser.add_argument("--every", type=int, default=50, help="reward-fit, actor: print every this many steps")
+    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes")
+    parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
+    parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
+    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    probe = Probe(args.run_dir, parse_assignments(args.assignments))
+    if args.probe == "actions":
+        probe_actions(probe, args.early_below, args.late_from, args.sequences)
+    elif args.probe == "reward-fit":
+        probe_reward_fit(probe, args.steps, args.every)
+    else:
+        probe_actor(probe, args.steps, args.every, args.episodes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

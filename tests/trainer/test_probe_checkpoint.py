@@ -1,0 +1,63 @@
+"""``scripts/probe_checkpoint.py``: each probe runs on a tiny run's checkpoint, reads what it says
+it reads, trains only what it says it trains, and leaves the run on disk as it was."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from minco_cli.trainer.run import train
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "probe_checkpoint.py"
+spec = importlib.util.spec_from_file_location("probe_checkpoint", SCRIPT)
+assert spec is not None and spec.loader is not None
+probes = importlib.util.module_from_spec(spec)
+sys.modules[spec.name] = probes
+spec.loader.exec_module(probes)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    from conftest import TINY  # the trainer tests' tiny config
+    from minco_cli.trainer.presets import resolve_config
+
+    directory = tmp_path_factory.mktemp("probed") / "run"
+    train(resolve_config("minco", "toy:reach", 0, {**TINY, "replay.storage": "memory"}), directory)
+    return directory
+
+
+def test_the_action_probe_rates_constant_actions_and_the_actor_from_early_and_late_states(run_dir):
+    before = (run_dir / "checkpoint" / "state.pt").read_bytes()
+    probe = probes.Probe(run_dir, {})
+    result = probes.probe_actions(probe, early_below=5, late_from=10, sequences=4)
+    assert set(result) == {"early", "late"}
+    for returns in result.values():
+        assert set(returns) == {"constant -1.0", "constant +0.0", "constant +1.0", "actor"}
+        assert all(math.isfinite(value) for value in returns.values())
+    assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
+
+
+def test_the_reward_fit_probe_trains_a_fresh_world_model_with_the_changes(run_dir):
+    probe = probes.Probe(run_dir, {"loss.scales.reward": 10.0})
+    assert probe.config.loss.scales["reward"] == 10.0
+    initial = [p.detach().clone() for p in probe.agent.world_model.parameters()]
+    curve = probes.probe_reward_fit(probe, steps=4, every=2)
+    assert [step for step, _ in curve] == [2, 4]
+    assert all(-1.0 <= correlation <= 1.0 for _, correlation in curve)
+    assert any(not torch.equal(a, b) for a, b in zip(initial, probe.agent.world_model.parameters()))
+
+
+def test_the_actor_probe_leaves_the_checkpointed_world_model_frozen(run_dir):
+    probe = probes.Probe(run_dir, {})
+    saved = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)["agent"]
+    actor_before = [p.detach().clone() for p in probe.agent.behavior.actor.parameters()]
+    returns = probes.probe_actor(probe, steps=3, every=1, episodes=1)
+    assert len(returns) == 1 and math.isfinite(returns[0])
+    for name, value in probe.agent.world_model.state_dict().items():
+        assert torch.equal(value, saved[f"world_model.{name}"]), name
+    assert any(not torch.equal(a, b) for a, b in zip(actor_before, probe.agent.behavior.actor.parameters()))
