@@ -24,10 +24,6 @@ class EnvSettings:
     Suite-specific options live in ``options`` (e.g. ``protocol``, ``fast_render``).
     """
 
-    def episode_limit(self, mode: Mode) -> int:
-        """The time limit of ``mode``'s episodes: ``train_time_limit`` for training where set."""
-        return self.train_time_limit if mode == "train" and self.train_time_limit is not None else self.time_limit
-
     task: str = "toy:reach"
     action_repeat: int = 2
     time_limit: int = 1000
@@ -37,6 +33,10 @@ class EnvSettings:
     videos: str | None = None
     eval_videos: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
+
+    def episode_limit(self, mode: Mode) -> int:
+        """The time limit of ``mode``'s episodes: ``train_time_limit`` for training where set."""
+        return self.train_time_limit if mode == "train" and self.train_time_limit is not None else self.time_limit
 
 
 @runtime_checkable

@@ -155,7 +155,7 @@ def actor_loss(returns: torch.Tensor, entropy: torch.Tensor, entropy_scale: floa
 def reinforce_actor_loss(
     log_prob: torch.Tensor, returns: torch.Tensor, baseline: torch.Tensor, entropy: torch.Tensor, entropy_scale: float
 ) -> torch.Tensor:
-    """DreamerV2's likelihood-ratio actor objective (Hafner et al. 2021, Eq. 6 with rho = 1): maximise
+    """DreamerV2's likelihood-ratio actor objective (Hafner et al. 2021, its actor loss with rho = 1): maximise
     ln pi(a_t | s_t) sg(R_t - v(s_t)) plus the entropy bonus. ``log_prob`` of the imagined action a_t,
     ``returns`` R_t of taking it and ``baseline`` v(s_t) of the state it was taken in; neither return nor
     baseline carries a gradient, so nothing flows through the world model."""
