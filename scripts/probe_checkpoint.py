@@ -28,7 +28,9 @@ from minco_cli.trainer import losses as L
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.branches import BranchState, Policy
 from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
+from minco_cli.trainer.replay import SequenceReplay
 from minco_cli.trainer.run import load_run_config
+from minco_cli.trainer.world_model import Batch
 
 
 class ConstantPolicy:
@@ -42,7 +44,7 @@ class ConstantPolicy:
 
 
 class Probe:
-    """A run's config (with changes), a fresh agent of it and the checkpoint's replay arrays."""
+    """A run's config (with changes), a fresh agent of it and the checkpoint's replay."""
 
     def __init__(self, run_dir: Path, changes: dict[str, Any]) -> None:
         tree = load_run_config(run_dir).settings_tree()
@@ -50,13 +52,22 @@ class Probe:
             set_dotted(tree, key, value)
         self.config: RunConfig = config_from_dict(tree)
         self.checkpoint = torch.load(run_dir / "checkpoint" / "state.pt", map_location="cpu", weights_only=False)
-        self.arrays = self.checkpoint["replay"]["arrays"]
-        self.action_dim = self.arrays["actions"].shape[-1]
+        replay_state = self.checkpoint["replay"]
+        if "arrays" not in replay_state:
+            raise SystemExit(f"{run_dir}: its checkpoint holds no replay rows (replay.storage: memmap); the probes need replay.storage: memory")
+        if replay_state["position"] != replay_state["size"]:
+            raise SystemExit(f"{run_dir}: its replay has evicted rows (replay.capacity); the probes need the whole run's replay")
+        arrays = replay_state["arrays"]
+        self.action_dim = arrays["actions"].shape[-1]
+        # within_episode: the probes' sequences never cross an episode, so each starts where it says
+        self.replay = SequenceReplay(len(arrays["frames"]) + 1, arrays["frames"].shape[1:], self.action_dim, "memory", sampling="within_episode")
+        self.replay.load_state_dict(replay_state)
         torch.manual_seed(self.config.seed)
         self.agent = Agent(self.config, self.action_dim, torch.device("cpu"))
-        episode_ids = self.arrays["episode_ids"]
-        starts = np.flatnonzero(np.r_[True, episode_ids[1:] != episode_ids[:-1]])
-        self.position = np.arange(len(episode_ids)) - starts[np.searchsorted(starts, np.arange(len(episode_ids)), "right") - 1]
+        self.episode_ids = self.replay.episode_ids[: self.replay.size]
+        starts = np.flatnonzero(np.r_[True, self.episode_ids[1:] != self.episode_ids[:-1]])
+        rows = np.arange(len(self.episode_ids))
+        self.position = rows - starts[np.searchsorted(starts, rows, "right") - 1]  # each row's step in its episode
 
     def load_world_model(self) -> None:
         prefix = "world_model."
@@ -68,17 +79,14 @@ class Probe:
 
     def sequence_starts(self, length: int, keep: np.ndarray) -> np.ndarray:
         """Rows where a sequence of ``length`` stays in one episode and ``keep`` holds at its start."""
-        ids = self.arrays["episode_ids"]
-        rows = np.arange(len(ids) - length + 1)
-        return rows[(ids[rows] == ids[rows + length - 1]) & keep[rows]]
+        starts = self.replay.valid_starts(length)
+        return starts[keep[starts]]
 
-    def batch(self, starts: np.ndarray, length: int) -> Any:
-        rows = starts[None, :] + np.arange(length)[:, None]
-        arrays = {name: self.arrays[name][rows] for name in ("frames", "actions", "rewards")}
-        return self.agent.batch_to_device({**arrays, "is_last": self.arrays["is_last"][rows].astype(np.float32)})
+    def batch(self, starts: np.ndarray, length: int) -> Batch:
+        return self.agent.batch_to_device(self.replay.sequences(starts, length))
 
 
-def imagined_returns(probe: Probe, batch: Any, policies: dict[str, Policy], step: int) -> dict[str, float]:
+def imagined_returns(probe: Probe, batch: Batch, policies: dict[str, Policy], step: int) -> dict[str, float]:
     """Mean lambda-return of each policy's imagination from the filtered state of frame ``step + 1`` of the sequences."""
     model, behavior, settings = probe.agent.world_model, probe.agent.behavior, probe.config.behavior
     with torch.no_grad():
@@ -110,7 +118,7 @@ def probe_actions(probe: Probe, early_below: int, late_from: int, sequences: int
     return result
 
 
-def held_out_correlation(probe: Probe, batch: Any) -> float:
+def held_out_correlation(probe: Probe, batch: Batch) -> float:
     with torch.no_grad():
         model = probe.agent.world_model
         predicted = model.reward_prediction(model.losses(batch, 0).rollouts).flatten()
@@ -119,7 +127,7 @@ def held_out_correlation(probe: Probe, batch: Any) -> float:
 
 def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, float]]:
     length, batch_size = probe.config.schedule.sequence_length, probe.config.schedule.batch_size
-    ids = probe.arrays["episode_ids"]
+    ids = probe.episode_ids
     train_starts = probe.sequence_starts(length, ids != ids.max())
     held_out = probe.sequence_starts(length, ids == ids.max())[:: max(1, length // 8)][:64]
     held_out_batch, rng, curve = probe.batch(held_out, length), np.random.default_rng(0), []
@@ -134,18 +142,15 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
 def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
     probe.load_world_model()
     agent, length = probe.agent, probe.config.schedule.sequence_length
-    model, behavior = agent.world_model, agent.behavior
-    starts, rng = probe.sequence_starts(length, np.ones(len(probe.position), bool)), np.random.default_rng(0)
+    model = agent.world_model
+    starts, rng = probe.replay.valid_starts(length), np.random.default_rng(0)
     for step in range(1, steps + 1):
         with torch.no_grad():
             output = model.losses(probe.batch(rng.choice(starts, probe.config.schedule.batch_size), length), 0)
-        imagination = behavior.actor_loss(model, model.model_parameters(), model.imagination_start(output))
-        agent._optimise(agent.actor_optimizer, imagination.actor_loss, [list(behavior.actor.parameters())])
-        value_loss = behavior.value_loss(imagination.latent, imagination.returns)
-        agent._optimise(agent.value_optimizer, value_loss, [behavior.critic_parameters()])
+        metrics = agent.behaviour_step(model.imagination_start(output))
         if step % every == 0:
-            print(f"step {step}: |mean| {imagination.action_mean_magnitude:.2f} std {imagination.action_std:.2f} "
-                  f"imagined return {imagination.returns.mean():.1f}", flush=True)
+            print(f"step {step}: |mean| {metrics['action_mean_magnitude']:.2f} std {metrics['action_std']:.2f} "
+                  f"imagined return {metrics['imagined_return']:.1f}", flush=True)
     env = make_env(probe.config.env, seed=probe.config.seed, mode="eval")
     returns = []
     for episode in range(episodes):

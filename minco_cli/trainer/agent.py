@@ -94,7 +94,13 @@ class Agent(nn.Module):
             output.dual_loss.backward()
             self.dual_optimizer.step()
 
-        start = self.world_model.imagination_start(output)
+        behaviour_metrics = self.behaviour_step(self.world_model.imagination_start(output), train_actor)
+        _check_finite(behaviour_metrics, agent_step)
+        return {**metrics, **behaviour_metrics}
+
+    def behaviour_step(self, start: dict[str, BranchState], train_actor: bool = True) -> dict[str, float]:
+        """One actor update (unless ``train_actor`` is False) and one value update on imagination from
+        ``start`` (see :meth:`WorldModel.imagination_start`); returns their scalar metrics."""
         with self.autocast(), torch.set_grad_enabled(train_actor):
             imagination = self.behavior.actor_loss(self.world_model, self.world_model.model_parameters(), start)
         if train_actor:
@@ -111,9 +117,7 @@ class Agent(nn.Module):
         }
         if train_actor:
             behaviour["loss/actor"] = imagination.actor_loss
-        behaviour_metrics = _scalars(behaviour)
-        _check_finite(behaviour_metrics, agent_step)
-        return {**metrics, **behaviour_metrics}
+        return _scalars(behaviour)
 
     def _optimise(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor, clip_groups: list[list[nn.Parameter]]) -> None:
         """One step of ``optimizer`` on ``loss``, each group's gradient clipped to ``optim.grad_clip`` on its own."""

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from . import losses as L
-from .branches import BranchState, ImaginedTrajectory, Imaginer
+from .branches import BranchState, Imaginer
 from .config import BehaviorConfig, DreamerV3Config
 from .networks import Actor, TwoHotHead, scalar_head
 
@@ -138,10 +138,16 @@ class ActorCritic(nn.Module):
             with frozen(list(self.value.parameters())):
                 values = self.value(features)
         returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
-        mean, std = self.actor.gaussian(features)
+        if reinforce:
+            # the start state through the actor too: the first imagined action was taken there
+            start_features = self.features(trajectory.start_policy_latent).detach()
+            acting_mean, acting_std = self.actor.gaussian(torch.cat([start_features[None], features]))
+            mean, std = acting_mean[1:], acting_std[1:]
+        else:
+            mean, std = self.actor.gaussian(features)
         entropy = self.actor.entropy(mean, std)
         if reinforce:
-            loss = self._reinforce_loss(trajectory, latent, values, returns, entropy)
+            loss = self._reinforce_loss(trajectory.actions, acting_mean, acting_std, start_features, values, returns, entropy)
         elif self.return_scale is None:
             loss = L.actor_loss(returns, entropy, config.action_entropy_scale)
         else:
@@ -150,15 +156,22 @@ class ActorCritic(nn.Module):
         return Imagination(loss, returns, latent, entropy.mean().detach(), std.mean().detach(), mean.abs().mean().detach())
 
     def _reinforce_loss(
-        self, trajectory: ImaginedTrajectory, latent: torch.Tensor, values: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor
+        self,
+        actions: torch.Tensor,
+        acting_mean: torch.Tensor,
+        acting_std: torch.Tensor,
+        start_features: torch.Tensor,
+        values: torch.Tensor,
+        returns: torch.Tensor,
+        entropy: torch.Tensor,
     ) -> torch.Tensor:
         """``behavior.actor_gradient: reinforce``: action a_t, taken in state s_t (the start for t = 0),
-        leads to imagined state t + 1, whose return R_t scores it against the baseline v(s_t)."""
+        leads to imagined state t + 1, whose return R_t scores it against the baseline v(s_t).
+        ``acting_mean`` and ``acting_std`` are the policy's Gaussian at the start and every imagined state."""
         scored = len(returns)
-        acting = self.features(torch.cat([trajectory.start_policy_latent[None], latent[: scored - 1]])).detach()
         with torch.no_grad():
-            baseline = torch.cat([self.value(acting[:1]), values[: scored - 1]])
-        log_prob = self.actor.log_prob(*self.actor.gaussian(acting), trajectory.actions[:scored].detach())
+            baseline = torch.cat([self.value(start_features[None]), values[: scored - 1]])
+        log_prob = self.actor.log_prob(acting_mean[:scored], acting_std[:scored], actions[:scored].detach())
         if self.return_scale is not None:
             scale = self.return_scale.update(returns)
             returns, baseline = returns / scale, baseline / scale

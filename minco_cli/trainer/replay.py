@@ -109,8 +109,11 @@ class SequenceReplay:
         starts = self.valid_starts(length)
         if len(starts) == 0:
             raise ValueError(f"replay holds no sequence of {length} frames yet ({self.size} rows stored, sampling {self.sampling})")
-        chosen = rng.choice(starts, size=batch_size)
-        rows = (chosen[None, :] + np.arange(length)[:, None]) % self.capacity
+        return self.sequences(rng.choice(starts, size=batch_size), length)
+
+    def sequences(self, starts: np.ndarray, length: int) -> dict[str, np.ndarray]:
+        """The ``length``-row sequences from rows ``starts`` (taken from :meth:`valid_starts`), time-major."""
+        rows = (starts[None, :] + np.arange(length)[:, None]) % self.capacity
         return {
             "frames": self.frames[rows],
             "actions": self.actions[rows],

@@ -61,3 +61,13 @@ def test_the_actor_probe_leaves_the_checkpointed_world_model_frozen(run_dir):
     for name, value in probe.agent.world_model.state_dict().items():
         assert torch.equal(value, saved[f"world_model.{name}"]), name
     assert any(not torch.equal(a, b) for a, b in zip(actor_before, probe.agent.behavior.actor.parameters()))
+
+
+def test_a_run_whose_replay_is_not_in_its_checkpoint_is_refused_by_name(tmp_path):
+    from conftest import TINY
+    from minco_cli.trainer.presets import resolve_config
+
+    run_dir = tmp_path / "memmap"
+    train(resolve_config("minco", "toy:reach", 0, {**TINY, "replay.storage": "memmap"}), run_dir)
+    with pytest.raises(SystemExit, match="the probes need replay.storage: memory"):
+        probes.Probe(run_dir, {})
