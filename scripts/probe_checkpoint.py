@@ -7,7 +7,11 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   actor does above doing nothing?
 - ``reward-fit``: a fresh agent of the run's config (``--set`` changes it) trains its world model
   on the checkpoint's replay, the last stored episode held out, and prints the held-out correlation
-  of predicted and true rewards: how fast does the latent learn the reward?
+  of predicted and true rewards (and the slope and curvature of ``reward-action`` on it): how fast
+  does the latent learn the reward?
+- ``reward-action``: the model's predicted reward one imagined step after a constant action, from
+  replay states, against a least-squares fit of the stored rewards on the action (with the previous
+  reward standing in for the state): does the reward head know what an action costs?
 - ``actor``: a fresh actor and value of the run's config trained on the checkpoint's frozen world
   model, then evaluated on the real environment: where does behaviour learning go on that model?
 """
@@ -118,6 +122,54 @@ def probe_actions(probe: Probe, early_below: int, late_from: int, sequences: int
     return result
 
 
+def reward_action_fit(probe: Probe) -> dict[str, float]:
+    """Least squares of each stored reward r_t+1 on 1, mean(a_t), mean(a_t^2) and r_t (the state's stand-in),
+    over the replay's transitions whose previous reward is in the same episode."""
+    size = probe.replay.size
+    actions, rewards = probe.replay.actions[:size], probe.replay.rewards[:size]
+    ids, last = probe.episode_ids, probe.replay.is_last[:size].astype(bool)
+    rows = np.flatnonzero(~last[1:] & (ids[1:] == ids[:-1])) + 1
+    design = np.stack([np.ones(len(rows)), actions[rows].mean(-1), (actions[rows] ** 2).mean(-1), rewards[rows - 1]], 1)
+    coefficients = np.linalg.lstsq(design, rewards[rows], rcond=None)[0]
+    return {"slope": float(coefficients[1]), "curvature": float(coefficients[2])}
+
+
+ACTION_GRID = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def one_step_rewards(probe: Probe, batch: Batch, step: int = 8) -> dict[float, float]:
+    """The model's mean predicted reward one imagined step after each constant action of ``ACTION_GRID``,
+    from the filtered state of frame ``step + 1`` of the batch's sequences."""
+    model = probe.agent.world_model
+    step = min(step, len(batch.frames) - 2)
+    with torch.no_grad():
+        rollout = model.losses(batch, 0).rollouts
+        start = {name: BranchState(r.belief[step], r.state[step]) for name, r in rollout.items() if name in model.imagined_branches()}
+        rewards = {}
+        for value in ACTION_GRID:
+            torch.manual_seed(0)
+            rewards[value] = float(model.imagine(start, ConstantPolicy(value, probe.action_dim), 1).reward[0].mean())
+    return rewards
+
+
+def slope_and_curvature(rewards: dict[float, float]) -> dict[str, float]:
+    """(r(1) - r(-1)) / 2 and (r(1) + r(-1)) / 2 - r(0): a quadratic's linear and square coefficients."""
+    return {"slope": (rewards[1.0] - rewards[-1.0]) / 2, "curvature": (rewards[1.0] + rewards[-1.0]) / 2 - rewards[0.0]}
+
+
+def probe_reward_action(probe: Probe, sequences: int) -> dict[str, dict[str, float]]:
+    """The checkpoint's one-step rewards for constant actions (over ``sequences`` replay states), their
+    slope and curvature beside the stored rewards' (:func:`reward_action_fit`)."""
+    probe.load_agent()
+    length = probe.config.schedule.sequence_length
+    rewards = one_step_rewards(probe, probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length))
+    result = {"model": slope_and_curvature(rewards), "data": reward_action_fit(probe)}
+    print("model's one-step reward: " + ", ".join(f"a={value:+.1f} {reward:.3f}" for value, reward in rewards.items()))
+    for source, fit in result.items():
+        print(f"{source}: slope {fit['slope']:+.3f} curvature {fit['curvature']:+.3f}")
+    return result
+
+
 def held_out_correlation(probe: Probe, batch: Batch) -> float:
     with torch.no_grad():
         model = probe.agent.world_model
@@ -135,7 +187,9 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
         probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), 0, train_actor=False)
         if step % every == 0:
             curve.append((step, held_out_correlation(probe, held_out_batch)))
-            print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}", flush=True)
+            action_fit = slope_and_curvature(one_step_rewards(probe, held_out_batch))
+            print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
+                  f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action", flush=True)
     return curve
 
 
@@ -168,7 +222,7 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("probe", choices=["actions", "reward-fit", "actor"])
+    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "actor"])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
@@ -176,7 +230,7 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
-    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group")
+    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action: sequences")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
     if args.threads:
@@ -184,6 +238,8 @@ def main() -> int:
     probe = Probe(args.run_dir, parse_assignments(args.assignments))
     if args.probe == "actions":
         probe_actions(probe, args.early_below, args.late_from, args.sequences)
+    elif args.probe == "reward-action":
+        probe_reward_action(probe, args.sequences)
     elif args.probe == "reward-fit":
         probe_reward_fit(probe, args.steps, args.every)
     else:

@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -71,3 +72,23 @@ def test_a_run_whose_replay_is_not_in_its_checkpoint_is_refused_by_name(tmp_path
     train(resolve_config("minco", "toy:reach", 0, {**TINY, "replay.storage": "memmap"}), run_dir)
     with pytest.raises(SystemExit, match="the probes need replay.storage: memory"):
         probes.Probe(run_dir, {})
+
+
+def test_the_reward_action_probe_reads_the_model_and_fits_the_stored_rewards(run_dir):
+    before = (run_dir / "checkpoint" / "state.pt").read_bytes()
+    probe = probes.Probe(run_dir, {})
+    result = probes.probe_reward_action(probe, sequences=4)
+    assert set(result) == {"model", "data"}
+    assert all(math.isfinite(value) for fit in result.values() for value in fit.values())
+    assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
+
+
+def test_the_data_fit_recovers_a_known_control_cost(run_dir):
+    probe = probes.Probe(run_dir, {})
+    size, rng = probe.replay.size, np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, probe.replay.actions[:size].shape).astype(np.float32)
+    probe.replay.actions[:size] = actions
+    # r_t+1 = 0.5 + 0.3 a - 0.2 a^2 (mean over dimensions): the fit must return 0.3 and -0.2
+    probe.replay.rewards[:size] = 0.5 + 0.3 * actions.mean(-1) - 0.2 * (actions**2).mean(-1)
+    fit = probes.reward_action_fit(probe)
+    assert fit["slope"] == pytest.approx(0.3, abs=1e-4) and fit["curvature"] == pytest.approx(-0.2, abs=1e-4)
