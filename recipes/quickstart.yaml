@@ -1,12 +1,14 @@
-# Quickstart: MInCo vs Dreamer on distracted cartpole swing-up, with the shared natural clips, beside
-# a uniformly random policy (the `random` preset: no training) as the reference row and line.
-# 3 methods x 1 task x 2 seeds = 6 jobs; with 2 workers on 2 CPU cores they finish in about
-# 15 minutes (the random jobs only step and render). The budget is far from the paper's (1M steps):
-# it shows the pipeline end to end, not the paper's returns. `minco run` (no argument) runs this recipe.
+# Quickstart: MInCo on the toy reaching task in front of natural video (toy:reach-distracted, the
+# shared clips behind the point and the target, a new frame every step), beside a uniformly random
+# policy (the `random` preset: no training) as the reference row and line. 2 methods x 1 task x 2
+# seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in about 15 minutes, and MInCo's return
+# leaves the random policy's within them. The toy task is this project's, not the paper's: a
+# Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's Development
+# section). `minco run` (no argument) runs this recipe.
 name: quickstart
-description: MInCo vs Dreamer vs a random policy on Distracted DMC cartpole-swingup, reduced budget (about 15 min on 2 CPU cores)
-methods: [minco, dreamer, random]
-tasks: [dmc_distracted:cartpole-swingup]
+description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget (about 15 min on 2 CPU cores)
+methods: [minco, random]
+tasks: [toy:reach-distracted]
 seeds: [0, 1]
 # Relative video paths are resolved against the repository root (relative_to: repo), so this
 # points at shared/ beside the checkout. Training and held-out evaluation clips are disjoint.
@@ -16,17 +18,25 @@ videos:
   relative_to: repo
 # Reduced budget and sizes: everything that sets how long a job takes is in this block.
 budget:
-  total_env_steps: 6000
-  prefill_env_steps: 1000
-  train_every_env_steps: 200
+  total_env_steps: 12000
+  prefill_env_steps: 2000
+  train_every_env_steps: 50
   train_steps: 5
   batch_size: 16
   sequence_length: 16
   eval_every_env_steps: 2000
-  eval_episodes: 1
-  checkpoint_every_env_steps: 1000
+  eval_episodes: 5
+  checkpoint_every_env_steps: 4000
+# What else differs from the MInCo preset, as in `make learning-check-minco`:
 overrides:
-  env.time_limit: 500        # 250 agent steps per episode (the paper: 1000 environment steps)
+  env.time_limit: 100                  # 50 agent steps per episode
+  network.cnn_depth: 16                # half-width convolutions
+  behavior.action_entropy_scale: 0.01  # the paper's 3e-4 lets the actor saturate before the model is any good
+  # the paper's KL schedule keeps beta near 1e-4 over so short a run: compressed, beta = min(10^(8e-4 t - 4), 0.1)
+  kl.a: 8.0e-4
+  kl.b: 4.0
+  kl.c: 0.1
+  loss.probe_decoder: false            # it only visualises
 resources:
   workers: 2                 # the 2 cores are split between the workers (1 torch thread each)
 logging:

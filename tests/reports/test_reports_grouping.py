@@ -248,7 +248,7 @@ def test_recipe_without_a_queue_is_read_from_its_expansion(tmp_path: Path) -> No
     write_runs(tmp_path, constant_runs(job.method, job.task, [50, 60]))  # same method and task, not the recipe's
     runs = table_report(tmp_path, selection=Selection(recipe="quickstart"), bootstrap_reps=TEST_REPS).results.runs
     assert [run.path for run in runs] == [run_dir]
-    with pytest.raises(BadSelectionError, match="--recipe quickstart: none of its 6 jobs has a run"):
+    with pytest.raises(BadSelectionError, match=f"--recipe quickstart: none of its {len(grid.jobs)} jobs has a run"):
         table_report(tmp_path / "fabricated", selection=Selection(recipe="quickstart"))
 
 
