@@ -33,6 +33,7 @@ from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.branches import BranchState, Policy
 from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
 from minco_cli.trainer.replay import SequenceReplay
+from minco_cli.trainer.rssm import Rollout
 from minco_cli.trainer.run import load_run_config
 from minco_cli.trainer.world_model import Batch
 
@@ -90,12 +91,24 @@ class Probe:
         return self.agent.batch_to_device(self.replay.sequences(starts, length))
 
 
+def filtered(probe: Probe, batch: Batch) -> dict[str, Rollout]:
+    """The world model's filtered latents of the batch's sequences (no gradient)."""
+    with torch.no_grad():
+        return probe.agent.world_model.losses(batch, 0).rollouts
+
+
+def start_states(probe: Probe, rollouts: dict[str, Rollout], step: int) -> dict[str, BranchState]:
+    """The imagined branches' filtered states of frame ``step + 1`` (at most the sequences' last but one)."""
+    model = probe.agent.world_model
+    step = min(step, len(next(iter(rollouts.values())).belief) - 1)
+    return {name: BranchState(r.belief[step], r.state[step]) for name, r in rollouts.items() if name in model.imagined_branches()}
+
+
 def imagined_returns(probe: Probe, batch: Batch, policies: dict[str, Policy], step: int) -> dict[str, float]:
     """Mean lambda-return of each policy's imagination from the filtered state of frame ``step + 1`` of the sequences."""
     model, behavior, settings = probe.agent.world_model, probe.agent.behavior, probe.config.behavior
+    start = start_states(probe, filtered(probe, batch), step)
     with torch.no_grad():
-        rollout = model.losses(batch, 0).rollouts
-        start = {name: BranchState(r.belief[step], r.state[step]) for name, r in rollout.items() if name in model.imagined_branches()}
         returns = {}
         for name, policy in policies.items():
             torch.manual_seed(0)
@@ -117,7 +130,7 @@ def probe_actions(probe: Probe, early_below: int, late_from: int, sequences: int
         starts = probe.sequence_starts(length, keep)
         if len(starts) == 0:
             raise SystemExit(f"no stored sequence of {length} steps starts {label} in an episode")
-        result[label] = imagined_returns(probe, probe.batch(rng.choice(starts, sequences), length), policies, min(step, length - 2))
+        result[label] = imagined_returns(probe, probe.batch(rng.choice(starts, sequences), length), policies, step)
         print(f"{label} states: " + ", ".join(f"{name} {value:.2f}" for name, value in result[label].items()))
     return result
 
@@ -137,14 +150,12 @@ def reward_action_fit(probe: Probe) -> dict[str, float]:
 ACTION_GRID = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
 
-def one_step_rewards(probe: Probe, batch: Batch, step: int = 8) -> dict[float, float]:
+def one_step_rewards(probe: Probe, rollouts: dict[str, Rollout], step: int = 8) -> dict[float, float]:
     """The model's mean predicted reward one imagined step after each constant action of ``ACTION_GRID``,
-    from the filtered state of frame ``step + 1`` of the batch's sequences."""
-    model = probe.agent.world_model
-    step = min(step, len(batch.frames) - 2)
-    with torch.no_grad():
-        rollout = model.losses(batch, 0).rollouts
-        start = {name: BranchState(r.belief[step], r.state[step]) for name, r in rollout.items() if name in model.imagined_branches()}
+    from the filtered state of frame ``step + 1`` of the sequences (``rollouts``, from :func:`filtered`)."""
+    model, start = probe.agent.world_model, start_states(probe, rollouts, step)
+    # the same noise for every action, without reseeding the caller's generator (reward-fit trains on)
+    with torch.no_grad(), torch.random.fork_rng():
         rewards = {}
         for value in ACTION_GRID:
             torch.manual_seed(0)
@@ -162,7 +173,8 @@ def probe_reward_action(probe: Probe, sequences: int) -> dict[str, dict[str, flo
     slope and curvature beside the stored rewards' (:func:`reward_action_fit`)."""
     probe.load_agent()
     length = probe.config.schedule.sequence_length
-    rewards = one_step_rewards(probe, probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length))
+    batch = probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length)
+    rewards = one_step_rewards(probe, filtered(probe, batch))
     result = {"model": slope_and_curvature(rewards), "data": reward_action_fit(probe)}
     print("model's one-step reward: " + ", ".join(f"a={value:+.1f} {reward:.3f}" for value, reward in rewards.items()))
     for source, fit in result.items():
@@ -170,10 +182,10 @@ def probe_reward_action(probe: Probe, sequences: int) -> dict[str, dict[str, flo
     return result
 
 
-def held_out_correlation(probe: Probe, batch: Batch) -> float:
+def held_out_correlation(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> float:
+    """Correlation of the rewards predicted from the batch's filtered latents (``rollouts``) with the stored ones."""
     with torch.no_grad():
-        model = probe.agent.world_model
-        predicted = model.reward_prediction(model.losses(batch, 0).rollouts).flatten()
+        predicted = probe.agent.world_model.reward_prediction(rollouts).flatten()
     return float(np.corrcoef(predicted.numpy(), batch.rewards[:-1].flatten().numpy())[0, 1])
 
 
@@ -186,8 +198,9 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
     for step in range(1, steps + 1):
         probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), 0, train_actor=False)
         if step % every == 0:
-            curve.append((step, held_out_correlation(probe, held_out_batch)))
-            action_fit = slope_and_curvature(one_step_rewards(probe, held_out_batch))
+            rollouts = filtered(probe, held_out_batch)  # once for both figures
+            curve.append((step, held_out_correlation(probe, held_out_batch, rollouts)))
+            action_fit = slope_and_curvature(one_step_rewards(probe, rollouts))
             print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
                   f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action", flush=True)
     return curve
