@@ -7,11 +7,14 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   actor does above doing nothing?
 - ``reward-fit``: a fresh agent of the run's config (``--set`` changes it) trains its world model
   on the checkpoint's replay, the last stored episode held out, and prints the held-out correlation
-  of predicted and true rewards (and the slope and curvature of ``reward-action`` on it): how fast
-  does the latent learn the reward?
+  of predicted and true rewards (and on it the slope and curvature of ``reward-action`` and the
+  summed errors of ``open-loop``): how fast does the latent learn the reward?
 - ``reward-action``: the model's predicted reward one imagined step after a constant action, from
   replay states, against a least-squares fit of the stored rewards on the action (with the previous
   reward standing in for the state): does the reward head know what an action costs?
+- ``open-loop``: from replay states, the checkpoint's model imagines the horizon's steps with the
+  actions the replay took next and with uniformly random ones, and compares each imagined
+  step's reward with the stored one: does the model's imagination depend on the actions?
 - ``actor``: a fresh actor and value of the run's config trained on the checkpoint's frozen world
   model, then evaluated on the real environment: where does behaviour learning go on that model?
 """
@@ -46,6 +49,18 @@ class ConstantPolicy:
 
     def sample(self, latent: torch.Tensor) -> torch.Tensor:
         return torch.full((*latent.shape[:-1], self.action_dim), self.value, device=latent.device)
+
+
+class ReplayedActions:
+    """The k-th imagined action is ``actions[k]`` (steps x sequences x action dims)."""
+
+    def __init__(self, actions: torch.Tensor) -> None:
+        self.actions, self.taken = actions, 0
+
+    def sample(self, latent: torch.Tensor) -> torch.Tensor:
+        action = self.actions[self.taken]
+        self.taken += 1
+        return action
 
 
 class Probe:
@@ -201,9 +216,56 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
             rollouts = filtered(probe, held_out_batch)  # once for both figures
             curve.append((step, held_out_correlation(probe, held_out_batch, rollouts)))
             action_fit = slope_and_curvature(one_step_rewards(probe, rollouts))
+            imagined = open_loop(probe, held_out_batch, rollouts)
             print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
-                  f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action", flush=True)
+                  f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action, open-loop "
+                  f"sum error {imagined['own sum error'][0]:.2f} (random actions {imagined['random sum error'][0]:.2f})", flush=True)
     return curve
+
+
+def open_loop(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> dict[str, list[float]]:
+    """Per imagined step k (1 to horizon - 1, from the filtered state of frame 9, or earlier in short
+    sequences): the correlation with the stored reward of the filtered prediction (``posterior``), of
+    the imagination with the actions the replay took (``own``) and with uniformly random actions
+    (``random``: a model whose imagination reads the actions predicts worse with them); and the mean
+    absolute error of the imagined rewards' sum over the steps, for both (``own sum error``, ...)."""
+    length, steps = len(batch.rewards), probe.config.behavior.horizon - 1
+    step = min(8, length - 2 - steps)  # the 9th frame where the sequences are long enough
+    if step < 0:
+        raise SystemExit(f"open-loop needs sequences of {steps + 2} steps (schedule.sequence_length is {length})")
+    model, start = probe.agent.world_model, start_states(probe, rollouts, step)
+    # from frame step + 1, action a_(step+1) leads to reward r_(step+1): imagined step k scores r_(step+k)
+    taken, stored = batch.actions[step + 1 : step + 1 + steps], batch.rewards[step + 1 : step + 1 + steps]
+    uniform = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, taken.shape), dtype=taken.dtype)
+    with torch.no_grad(), torch.random.fork_rng():
+        imagined = {}
+        for name, actions in (("own", taken), ("random", uniform)):
+            torch.manual_seed(0)
+            imagined[name] = model.imagine(start, ReplayedActions(actions), steps).reward[:steps]
+        posterior = model.reward_prediction(rollouts)[step + 1 : step + 1 + steps]
+
+    def correlation(predicted: torch.Tensor, true: torch.Tensor) -> float:
+        return float(np.corrcoef(predicted.flatten().numpy(), true.flatten().numpy())[0, 1])
+
+    result = {name: [correlation(rewards[k], stored[k]) for k in range(steps)] for name, rewards in (("posterior", posterior), *imagined.items())}
+    for name, rewards in imagined.items():
+        result[f"{name} sum error"] = [float((rewards.sum(0) - stored.sum(0)).abs().mean())]
+    result["stored sum"] = [float(stored.sum(0).mean())]
+    return result
+
+
+def probe_open_loop(probe: Probe, sequences: int) -> dict[str, list[float]]:
+    """:func:`open_loop` on ``sequences`` replay sequences with the checkpoint's model, printed."""
+    probe.load_agent()
+    length = probe.config.schedule.sequence_length
+    batch = probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length)
+    result = open_loop(probe, batch, filtered(probe, batch))
+    print("imagined step: reward correlation of the filtered prediction / imagination with the replay's actions / with random actions")
+    for k, (posterior, own, uniform) in enumerate(zip(result["posterior"], result["own"], result["random"]), 1):
+        print(f"{k:>2}: {posterior:.2f} / {own:.2f} / {uniform:.2f}")
+    print(f"summed over {len(result['own'])} steps, mean absolute error: replay's actions {result['own sum error'][0]:.3f}, "
+          f"random {result['random sum error'][0]:.3f} (stored sum {result['stored sum'][0]:.3f})")
+    return result
 
 
 def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
@@ -235,7 +297,7 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "actor"])
+    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor"])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
@@ -243,7 +305,7 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
-    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action: sequences")
+    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
     if args.threads:
@@ -255,6 +317,8 @@ def main() -> int:
         probe_reward_action(probe, args.sequences)
     elif args.probe == "reward-fit":
         probe_reward_fit(probe, args.steps, args.every)
+    elif args.probe == "open-loop":
+        probe_open_loop(probe, args.sequences)
     else:
         probe_actor(probe, args.steps, args.every, args.episodes)
     return 0

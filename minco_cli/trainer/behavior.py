@@ -136,7 +136,7 @@ class ActorCritic(nn.Module):
             # targets and actor use imag_feat.detach()): the actor's gradient comes via the rewards
             features = latent if self.input_network is None else self.features(latent).detach()
             with frozen(list(self.value.parameters())):
-                values = self.value(features)
+                values = self.value(features.detach() if config.actor_value_gradient == "detached" else features)
         returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
         if reinforce:
             # the start state through the actor too: the first imagined action was taken there

@@ -151,6 +151,11 @@ class BehaviorConfig(_Section):
         "actions, weighted by their advantage over the value (DreamerV2's actor_grad: reinforce), no gradient "
         "through the world model",
     )
+    actor_value_gradient: Literal["through", "detached"] = Field(
+        "through", description="through: the actor's lambda-returns backpropagate into the imagined states through the "
+        "value's input as well as the rewards' (Dreamer v1, the authors); detached: the values in those returns are "
+        "constants to the actor, which then follows the predicted rewards alone (a deviation, for diagnosis)",
+    )
     policy: Literal["learned", "uniform_random"] = Field(
         "learned", description="learned: the actor, trained as above; uniform_random: uniformly random actions "
         "in training and evaluation and no gradient steps (the `random` preset, the return others are read against)",
@@ -208,6 +213,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "schedule.model_warmup_steps": 0,
     "behavior.policy": "learned",
     "behavior.actor_gradient": "dynamics",
+    "behavior.actor_value_gradient": "through",
     "env.train_time_limit": None,
 }
 

@@ -92,3 +92,36 @@ def test_the_data_fit_recovers_a_known_control_cost(run_dir):
     probe.replay.rewards[:size] = 0.5 + 0.3 * actions.mean(-1) - 0.2 * (actions**2).mean(-1)
     fit = probes.reward_action_fit(probe)
     assert fit["slope"] == pytest.approx(0.3, abs=1e-4) and fit["curvature"] == pytest.approx(-0.2, abs=1e-4)
+
+
+def test_the_open_loop_probe_imagines_with_the_actions_the_replay_took_next(run_dir, monkeypatch):
+    before = (run_dir / "checkpoint" / "state.pt").read_bytes()
+    fed: list[torch.Tensor] = []
+
+    class Recorded(probes.ReplayedActions):
+        def sample(self, latent):
+            action = super().sample(latent)
+            fed.append(action)
+            return action
+
+    monkeypatch.setattr(probes, "ReplayedActions", Recorded)
+    probe = probes.Probe(run_dir, {})
+    probe.load_agent()
+    length, steps = probe.config.schedule.sequence_length, probe.config.behavior.horizon - 1
+    batch = probe.batch(probe.replay.valid_starts(length)[:4], length)
+    result = probes.open_loop(probe, batch, probes.filtered(probe, batch))
+    step = min(8, length - 2 - steps)
+    # the first rollout gets the replay's actions after the start frame, one per imagined step
+    assert torch.equal(torch.stack(fed[:steps]), batch.actions[step + 1 : step + 1 + steps])
+    assert not torch.equal(torch.stack(fed[steps:]), batch.actions[step + 1 : step + 1 + steps])
+    assert {len(result[name]) for name in ("posterior", "own", "random")} == {steps}
+    assert result["stored sum"][0] == pytest.approx(float(batch.rewards[step + 1 : step + 1 + steps].sum(0).mean()), rel=1e-5)
+    assert all(math.isfinite(value) and value >= 0 for name in ("own sum error", "random sum error") for value in result[name])
+    assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
+
+
+def test_open_loop_refuses_sequences_shorter_than_the_horizon_needs(run_dir):
+    probe = probes.Probe(run_dir, {"behavior.horizon": 6})
+    batch = probe.batch(probe.replay.valid_starts(6)[:2], 6)
+    with pytest.raises(SystemExit, match="open-loop needs sequences of 7 steps"):
+        probes.open_loop(probe, batch, probes.filtered(probe, batch))
