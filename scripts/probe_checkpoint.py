@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +107,17 @@ class Probe:
         return self.agent.batch_to_device(self.replay.sequences(starts, length))
 
 
+def random_sequences(probe: Probe, sequences: int) -> Batch:
+    """``sequences`` replay sequences of the run's length, drawn with a fixed seed."""
+    length = probe.config.schedule.sequence_length
+    return probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length)
+
+
+def correlation(predicted: torch.Tensor, stored: torch.Tensor) -> float:
+    """Pearson correlation of two reward tensors of the same shape."""
+    return float(np.corrcoef(predicted.flatten().numpy(), stored.flatten().numpy())[0, 1])
+
+
 def filtered(probe: Probe, batch: Batch) -> dict[str, Rollout]:
     """The world model's filtered latents of the batch's sequences (no gradient)."""
     with torch.no_grad():
@@ -187,8 +199,7 @@ def probe_reward_action(probe: Probe, sequences: int) -> dict[str, dict[str, flo
     """The checkpoint's one-step rewards for constant actions (over ``sequences`` replay states), their
     slope and curvature beside the stored rewards' (:func:`reward_action_fit`)."""
     probe.load_agent()
-    length = probe.config.schedule.sequence_length
-    batch = probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length)
+    batch = random_sequences(probe, sequences)
     rewards = one_step_rewards(probe, filtered(probe, batch))
     result = {"model": slope_and_curvature(rewards), "data": reward_action_fit(probe)}
     print("model's one-step reward: " + ", ".join(f"a={value:+.1f} {reward:.3f}" for value, reward in rewards.items()))
@@ -200,8 +211,7 @@ def probe_reward_action(probe: Probe, sequences: int) -> dict[str, dict[str, flo
 def held_out_correlation(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> float:
     """Correlation of the rewards predicted from the batch's filtered latents (``rollouts``) with the stored ones."""
     with torch.no_grad():
-        predicted = probe.agent.world_model.reward_prediction(rollouts).flatten()
-    return float(np.corrcoef(predicted.numpy(), batch.rewards[:-1].flatten().numpy())[0, 1])
+        return correlation(probe.agent.world_model.reward_prediction(rollouts), batch.rewards[:-1])
 
 
 def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, float]]:
@@ -219,16 +229,30 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
             imagined = open_loop(probe, held_out_batch, rollouts)
             print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
                   f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action, open-loop "
-                  f"sum error {imagined['own sum error'][0]:.2f} (random actions {imagined['random sum error'][0]:.2f})", flush=True)
+                  f"sum error {imagined.own_sum_error:.2f} (random actions {imagined.random_sum_error:.2f})", flush=True)
     return curve
 
 
-def open_loop(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> dict[str, list[float]]:
-    """Per imagined step k (1 to horizon - 1, from the filtered state of frame 9, or earlier in short
-    sequences): the correlation with the stored reward of the filtered prediction (``posterior``), of
-    the imagination with the actions the replay took (``own``) and with uniformly random actions
-    (``random``: a model whose imagination reads the actions predicts worse with them); and the mean
-    absolute error of the imagined rewards' sum over the steps, for both (``own sum error``, ...)."""
+@dataclass(frozen=True)
+class OpenLoop:
+    """:func:`open_loop`'s figures. Per imagined step k (1 to horizon - 1): the correlation with the
+    stored reward of the filtered prediction (``posterior``), of the imagination with the actions the
+    replay took (``own``) and with uniformly random actions (``random``: a model whose imagination
+    reads the actions predicts worse with them). Over the steps: the mean absolute error of the
+    imagined rewards' sum, for both, and the stored sum's mean."""
+
+    start_step: int  # imagination starts from the filtered state of frame start_step + 1
+    posterior: list[float]
+    own: list[float]
+    random: list[float]
+    own_sum_error: float
+    random_sum_error: float
+    stored_sum: float
+
+
+def open_loop(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> OpenLoop:
+    """Imagine the horizon's steps from the 9th frame (earlier in short sequences) with the replay's next
+    actions and with random ones, and score each against the stored rewards (see :class:`OpenLoop`)."""
     length, steps = len(batch.rewards), probe.config.behavior.horizon - 1
     step = min(8, length - 2 - steps)  # the 9th frame where the sequences are long enough
     if step < 0:
@@ -238,33 +262,31 @@ def open_loop(probe: Probe, batch: Batch, rollouts: dict[str, Rollout]) -> dict[
     taken, stored = batch.actions[step + 1 : step + 1 + steps], batch.rewards[step + 1 : step + 1 + steps]
     uniform = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, taken.shape), dtype=taken.dtype)
     with torch.no_grad(), torch.random.fork_rng():
-        imagined = {}
-        for name, actions in (("own", taken), ("random", uniform)):
+        imagined = []
+        for actions in (taken, uniform):
             torch.manual_seed(0)
-            imagined[name] = model.imagine(start, ReplayedActions(actions), steps).reward[:steps]
+            imagined.append(model.imagine(start, ReplayedActions(actions), steps).reward[:steps])
         posterior = model.reward_prediction(rollouts)[step + 1 : step + 1 + steps]
+    def per_step(rewards: torch.Tensor) -> list[float]:
+        return [correlation(rewards[k], stored[k]) for k in range(steps)]
 
-    def correlation(predicted: torch.Tensor, true: torch.Tensor) -> float:
-        return float(np.corrcoef(predicted.flatten().numpy(), true.flatten().numpy())[0, 1])
+    def sum_error(rewards: torch.Tensor) -> float:
+        return float((rewards.sum(0) - stored.sum(0)).abs().mean())
 
-    result = {name: [correlation(rewards[k], stored[k]) for k in range(steps)] for name, rewards in (("posterior", posterior), *imagined.items())}
-    for name, rewards in imagined.items():
-        result[f"{name} sum error"] = [float((rewards.sum(0) - stored.sum(0)).abs().mean())]
-    result["stored sum"] = [float(stored.sum(0).mean())]
-    return result
+    own, uniform_rewards = imagined
+    return OpenLoop(step, per_step(posterior), per_step(own), per_step(uniform_rewards), sum_error(own), sum_error(uniform_rewards), float(stored.sum(0).mean()))
 
 
-def probe_open_loop(probe: Probe, sequences: int) -> dict[str, list[float]]:
+def probe_open_loop(probe: Probe, sequences: int) -> OpenLoop:
     """:func:`open_loop` on ``sequences`` replay sequences with the checkpoint's model, printed."""
     probe.load_agent()
-    length = probe.config.schedule.sequence_length
-    batch = probe.batch(np.random.default_rng(0).choice(probe.replay.valid_starts(length), sequences), length)
+    batch = random_sequences(probe, sequences)
     result = open_loop(probe, batch, filtered(probe, batch))
     print("imagined step: reward correlation of the filtered prediction / imagination with the replay's actions / with random actions")
-    for k, (posterior, own, uniform) in enumerate(zip(result["posterior"], result["own"], result["random"]), 1):
+    for k, (posterior, own, uniform) in enumerate(zip(result.posterior, result.own, result.random), 1):
         print(f"{k:>2}: {posterior:.2f} / {own:.2f} / {uniform:.2f}")
-    print(f"summed over {len(result['own'])} steps, mean absolute error: replay's actions {result['own sum error'][0]:.3f}, "
-          f"random {result['random sum error'][0]:.3f} (stored sum {result['stored sum'][0]:.3f})")
+    print(f"summed over {len(result.own)} steps, mean absolute error: replay's actions {result.own_sum_error:.3f}, "
+          f"random {result.random_sum_error:.3f} (stored sum {result.stored_sum:.3f})")
     return result
 
 

@@ -110,13 +110,14 @@ def test_the_open_loop_probe_imagines_with_the_actions_the_replay_took_next(run_
     length, steps = probe.config.schedule.sequence_length, probe.config.behavior.horizon - 1
     batch = probe.batch(probe.replay.valid_starts(length)[:4], length)
     result = probes.open_loop(probe, batch, probes.filtered(probe, batch))
-    step = min(8, length - 2 - steps)
+    step = result.start_step
+    assert step == min(8, length - 2 - steps)
     # the first rollout gets the replay's actions after the start frame, one per imagined step
     assert torch.equal(torch.stack(fed[:steps]), batch.actions[step + 1 : step + 1 + steps])
     assert not torch.equal(torch.stack(fed[steps:]), batch.actions[step + 1 : step + 1 + steps])
-    assert {len(result[name]) for name in ("posterior", "own", "random")} == {steps}
-    assert result["stored sum"][0] == pytest.approx(float(batch.rewards[step + 1 : step + 1 + steps].sum(0).mean()), rel=1e-5)
-    assert all(math.isfinite(value) and value >= 0 for name in ("own sum error", "random sum error") for value in result[name])
+    assert {len(result.posterior), len(result.own), len(result.random)} == {steps}
+    assert result.stored_sum == pytest.approx(float(batch.rewards[step + 1 : step + 1 + steps].sum(0).mean()), rel=1e-5)
+    assert all(math.isfinite(value) and value >= 0 for value in (result.own_sum_error, result.random_sum_error))
     assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
 
 
