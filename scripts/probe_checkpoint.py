@@ -17,6 +17,9 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   step's reward with the stored one: does the model's imagination depend on the actions?
 - ``actor``: a fresh actor and value of the run's config trained on the checkpoint's frozen world
   model, then evaluated on the real environment: where does behaviour learning go on that model?
+- ``action-effect`` (DMC tasks; reads only the run's config): the same comparison as ``open-loop``
+  made on the simulator itself, from states a uniformly random policy reaches: the figures a
+  perfect model would print there, i.e. how much the horizon's rewards depend on the actions at all.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ import numpy as np
 import torch
 
 from minco_cli.envs import make_env
+from minco_cli.envs.dmc import DMCEnv
+from minco_cli.envs.registry import parse_task_id
 from minco_cli.runner.overrides import parse_assignments
 from minco_cli.trainer import losses as L
 from minco_cli.trainer.agent import Agent
@@ -64,14 +69,19 @@ class ReplayedActions:
         return action
 
 
+def changed_run_config(run_dir: Path, changes: dict[str, Any]) -> RunConfig:
+    """The run's config with ``changes`` (dotted keys) applied."""
+    tree = load_run_config(run_dir).settings_tree()
+    for key, value in changes.items():
+        set_dotted(tree, key, value)
+    return config_from_dict(tree)
+
+
 class Probe:
     """A run's config (with changes), a fresh agent of it and the checkpoint's replay."""
 
     def __init__(self, run_dir: Path, changes: dict[str, Any]) -> None:
-        tree = load_run_config(run_dir).settings_tree()
-        for key, value in changes.items():
-            set_dotted(tree, key, value)
-        self.config: RunConfig = config_from_dict(tree)
+        self.config: RunConfig = changed_run_config(run_dir, changes)
         self.checkpoint = torch.load(run_dir / "checkpoint" / "state.pt", map_location="cpu", weights_only=False)
         replay_state = self.checkpoint["replay"]
         if "arrays" not in replay_state:
@@ -290,6 +300,61 @@ def probe_open_loop(probe: Probe, sequences: int) -> OpenLoop:
     return result
 
 
+@dataclass(frozen=True)
+class ActionEffect:
+    """:func:`action_effect`'s figures, means over the start states, for sums over the steps."""
+
+    steps: int
+    stored_sum: float  # rewards of the actions taken next (uniformly random, as the replay's prefill)
+    random_difference: float  # |that sum - the sum under other uniformly random actions|
+    zero_minus_taken: float  # the sum under zero actions minus the sum of the actions taken
+
+
+def action_effect(config: RunConfig, starts: int, others: int = 3) -> ActionEffect:
+    """On the run's DMC task (no rendering), from ``starts`` states that uniformly random actions reach
+    at uniformly drawn points of an episode, the horizon's summed rewards (``behavior.horizon - 1``
+    agent steps at ``env.action_repeat``) under the random actions taken next, ``others`` other random
+    sequences and zero actions: what ``open-loop`` would print for a perfect model."""
+    suite, task = parse_task_id(config.env.task)
+    if suite not in ("dmc", "dmc_distracted"):
+        raise SystemExit(f"action-effect needs a dm-control task (env.task is {config.env.task!r})")
+    env = DMCEnv(task, config.env.image_size, config.seed)
+    steps, repeat, rng = config.behavior.horizon - 1, config.env.action_repeat, np.random.default_rng(0)
+
+    def summed_reward(state: np.ndarray, actions: np.ndarray) -> float:
+        with env.physics.reset_context():
+            env.physics.set_state(state)
+        return sum(env.step(action)[0] for action in actions for _ in range(repeat))
+
+    def uniform() -> np.ndarray:
+        return rng.uniform(-1, 1, (steps, env.action_dim))
+
+    taken_sums, differences, zero_differences = [], [], []
+    try:
+        for _ in range(starts):
+            env.reset(seed=int(rng.integers(2**31)))
+            for _ in range(rng.integers(0, max(1, config.env.time_limit - steps * repeat))):
+                env.step(rng.uniform(-1, 1, env.action_dim))
+            state = env.physics.get_state().copy()
+            taken = summed_reward(state, uniform())
+            taken_sums.append(taken)
+            differences += [abs(taken - summed_reward(state, uniform())) for _ in range(others)]
+            zero_differences.append(summed_reward(state, np.zeros((steps, env.action_dim))) - taken)
+    finally:
+        env.close()
+    return ActionEffect(steps, float(np.mean(taken_sums)), float(np.mean(differences)), float(np.mean(zero_differences)))
+
+
+def probe_action_effect(config: RunConfig, starts: int) -> ActionEffect:
+    """:func:`action_effect`, printed as ``open-loop`` prints its summed errors."""
+    effect = action_effect(config, starts)
+    print(f"{config.env.task} at action repeat {config.env.action_repeat}, {effect.steps} steps from {starts} states "
+          f"a random policy reaches: stored sum {effect.stored_sum:.3f}; a perfect model's summed error with the "
+          f"actions taken 0, with random actions {effect.random_difference:.3f}; zero actions minus those taken "
+          f"{effect.zero_minus_taken:+.3f}")
+    return effect
+
+
 def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
     probe.load_world_model()
     agent, length = probe.agent, probe.config.schedule.sequence_length
@@ -319,7 +384,7 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor"])
+    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect"])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
@@ -327,11 +392,14 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
-    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences")
+    parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences; action-effect: start states")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.probe == "action-effect":
+        probe_action_effect(changed_run_config(args.run_dir, parse_assignments(args.assignments)), args.sequences)
+        return 0
     probe = Probe(args.run_dir, parse_assignments(args.assignments))
     if args.probe == "actions":
         probe_actions(probe, args.early_below, args.late_from, args.sequences)

@@ -126,3 +126,24 @@ def test_open_loop_refuses_sequences_shorter_than_the_horizon_needs(run_dir):
     batch = probe.batch(probe.replay.valid_starts(6)[:2], 6)
     with pytest.raises(SystemExit, match="open-loop needs sequences of 7 steps"):
         probes.open_loop(probe, batch, probes.filtered(probe, batch))
+
+
+def test_action_effect_measures_the_simulator_and_grows_with_the_action_repeat():
+    from minco_cli.trainer.presets import resolve_config
+
+    def effect(repeat: int):
+        config = resolve_config("minco", "dmc:cartpole-balance", 0, {"env.action_repeat": repeat, "behavior.horizon": 6})
+        return probes.action_effect(config, starts=6)
+
+    short, long = effect(1), effect(8)
+    assert short.steps == long.steps == 5
+    # cartpole's reward lies in [0, 1] per control step
+    assert 0.0 <= short.stored_sum <= 5 and 0.0 <= long.stored_sum <= 40
+    # eight control steps per action move the cart further than one: the sums depend more on the actions
+    assert 0.0 < short.random_difference < long.random_difference
+
+
+def test_action_effect_refuses_a_task_without_a_simulator_state(run_dir):
+    config = probes.changed_run_config(run_dir, {})
+    with pytest.raises(SystemExit, match="dm-control task"):
+        probes.action_effect(config, starts=2)
