@@ -19,13 +19,15 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   model, then evaluated on the real environment: where does behaviour learning go on that model?
 - ``action-effect`` (DMC tasks; reads only the run's config): the same comparison as ``open-loop``
   made on the simulator itself, from states a uniformly random policy reaches: the figures a
-  perfect model would print there, i.e. how much the horizon's rewards depend on the actions at all.
+  perfect model would print there, i.e. how much the horizon's rewards depend on the actions at all;
+  and the returns of fixed policies (zero, a small and a full constant push, uniformly random).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -310,15 +312,49 @@ class ActionEffect:
     zero_minus_taken: float  # the sum under zero actions minus the sum of the actions taken
 
 
+def simulator(config: RunConfig) -> DMCEnv:
+    """The run's dm-control task without its pixels (rewards and dynamics are the distracted task's too)."""
+    suite, task = parse_task_id(config.env.task)
+    if suite not in ("dmc", "dmc_distracted"):
+        raise SystemExit(f"action-effect needs a dm-control task (env.task is {config.env.task!r})")
+    return DMCEnv(task, config.env.image_size, config.seed)
+
+
+FIXED_POLICIES: dict[str, Callable[[np.random.Generator, int], np.ndarray]] = {
+    "zero": lambda rng, dim: np.zeros(dim),
+    "constant +0.05": lambda rng, dim: np.full(dim, 0.05),
+    "constant +1": lambda rng, dim: np.ones(dim),
+    "uniform random": lambda rng, dim: rng.uniform(-1, 1, dim),
+}
+
+
+def fixed_policy_returns(config: RunConfig, episodes: int) -> dict[str, list[float]]:
+    """Returns of :data:`FIXED_POLICIES` on the run's DMC task (no rendering), episodes of
+    ``env.time_limit`` steps at ``env.action_repeat``, started as the learning check's random baseline."""
+    env, repeat = simulator(config), config.env.action_repeat
+    returns: dict[str, list[float]] = {}
+    try:
+        for name, policy in FIXED_POLICIES.items():
+            rng = np.random.default_rng(config.seed)
+            returns[name] = []
+            for episode in range(episodes):
+                env.reset(seed=10_000 + episode)
+                total = 0.0
+                for _ in range(config.env.time_limit // repeat):
+                    action = policy(rng, env.action_dim)
+                    total += sum(env.step(action)[0] for _ in range(repeat))
+                returns[name].append(total)
+    finally:
+        env.close()
+    return returns
+
+
 def action_effect(config: RunConfig, starts: int, others: int = 3) -> ActionEffect:
     """On the run's DMC task (no rendering), from ``starts`` states that uniformly random actions reach
     at uniformly drawn points of an episode, the horizon's summed rewards (``behavior.horizon - 1``
     agent steps at ``env.action_repeat``) under the random actions taken next, ``others`` other random
     sequences and zero actions: what ``open-loop`` would print for a perfect model."""
-    suite, task = parse_task_id(config.env.task)
-    if suite not in ("dmc", "dmc_distracted"):
-        raise SystemExit(f"action-effect needs a dm-control task (env.task is {config.env.task!r})")
-    env = DMCEnv(task, config.env.image_size, config.seed)
+    env = simulator(config)
     steps, repeat, rng = config.behavior.horizon - 1, config.env.action_repeat, np.random.default_rng(0)
 
     def summed_reward(state: np.ndarray, actions: np.ndarray) -> float:
@@ -345,13 +381,16 @@ def action_effect(config: RunConfig, starts: int, others: int = 3) -> ActionEffe
     return ActionEffect(steps, float(np.mean(taken_sums)), float(np.mean(differences)), float(np.mean(zero_differences)))
 
 
-def probe_action_effect(config: RunConfig, starts: int) -> ActionEffect:
-    """:func:`action_effect`, printed as ``open-loop`` prints its summed errors."""
+def probe_action_effect(config: RunConfig, starts: int, episodes: int) -> ActionEffect:
+    """:func:`action_effect`, printed as ``open-loop`` prints its summed errors, and the returns of
+    :func:`fixed_policy_returns` over ``episodes`` episodes."""
     effect = action_effect(config, starts)
     print(f"{config.env.task} at action repeat {config.env.action_repeat}, {effect.steps} steps from {starts} states "
           f"a random policy reaches: stored sum {effect.stored_sum:.3f}; a perfect model's summed error with the "
           f"actions taken 0, with random actions {effect.random_difference:.3f}; zero actions minus those taken "
           f"{effect.zero_minus_taken:+.3f}")
+    for name, returns in fixed_policy_returns(config, episodes).items():
+        print(f"{name} policy: return {np.mean(returns):.1f} +- {np.std(returns):.1f} ({episodes} episodes)")
     return effect
 
 
@@ -389,7 +428,7 @@ def main() -> int:
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor: print every this many steps")
-    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes")
+    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
     parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences; action-effect: start states")
@@ -398,7 +437,7 @@ def main() -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.probe == "action-effect":
-        probe_action_effect(changed_run_config(args.run_dir, parse_assignments(args.assignments)), args.sequences)
+        probe_action_effect(changed_run_config(args.run_dir, parse_assignments(args.assignments)), args.sequences, args.episodes)
         return 0
     probe = Probe(args.run_dir, parse_assignments(args.assignments))
     if args.probe == "actions":

@@ -147,3 +147,14 @@ def test_action_effect_refuses_a_task_without_a_simulator_state(run_dir):
     config = probes.changed_run_config(run_dir, {})
     with pytest.raises(SystemExit, match="dm-control task"):
         probes.action_effect(config, starts=2)
+
+
+def test_fixed_policies_on_cartpole_balance_keep_the_pole_up_longest_by_doing_nothing():
+    from minco_cli.trainer.presets import resolve_config
+
+    config = resolve_config("minco", "dmc:cartpole-balance", 0, {"env.time_limit": 300})
+    returns = probes.fixed_policy_returns(config, episodes=2)
+    assert set(returns) == set(probes.FIXED_POLICIES)
+    assert all(len(values) == 2 and all(0.0 <= value <= 300 for value in values) for values in returns.values())
+    # a full push drives the cart off centre and drops the pole; no push keeps it balanced longest
+    assert min(returns["zero"]) > max(returns["constant +1"])
