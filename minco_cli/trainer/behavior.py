@@ -12,7 +12,7 @@ from torch import nn
 from . import losses as L
 from .branches import BranchState, Imaginer
 from .config import BehaviorConfig, DreamerV3Config
-from .networks import Actor, TwoHotHead, scalar_head
+from .networks import Actor, BoundedNormalActor, TwoHotHead, scalar_head
 
 
 @contextmanager
@@ -50,7 +50,7 @@ class _ActorThroughInput:
     """The actor sampling from the input network's features of a latent, detached: the input
     network trains with the value only (as Iso-Dream's attention, ``policy(feat.detach())``)."""
 
-    def __init__(self, actor: Actor, input_network: PolicyInput) -> None:
+    def __init__(self, actor: Actor | BoundedNormalActor, input_network: PolicyInput) -> None:
         self.actor = actor
         self.input_network = input_network
 
@@ -95,15 +95,19 @@ class ActorCritic(nn.Module):
             ReturnScale(dreamer_v3.return_percentiles, dreamer_v3.return_percentile_rate) if dreamer_v3.return_normalisation else None
         )
         feature_size = latent_size if input_network is None else input_network.feature_size
-        self.actor = Actor(
-            feature_size,
-            hidden_size,
-            action_dim,
-            mean_scale=config.actor_mean_scale,
-            min_std=config.actor_min_std,
-            init_std=config.actor_init_std,
-            samples=config.action_samples,
-        )
+        self.actor: Actor | BoundedNormalActor
+        if dreamer_v3.bounded_normal_actor:
+            self.actor = BoundedNormalActor(feature_size, hidden_size, action_dim, config.actor_min_std, dreamer_v3.actor_max_std)
+        else:
+            self.actor = Actor(
+                feature_size,
+                hidden_size,
+                action_dim,
+                mean_scale=config.actor_mean_scale,
+                min_std=config.actor_min_std,
+                init_std=config.actor_init_std,
+                samples=config.action_samples,
+            )
         self.value = scalar_head(feature_size, hidden_size, dreamer_v3)
 
     def features(self, latent: torch.Tensor) -> torch.Tensor:

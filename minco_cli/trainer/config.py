@@ -387,6 +387,12 @@ class DreamerV3Config(_Section):
         "(DiscDist, outscale 0); false: unit-variance Gaussian heads"
     )
     two_hot_bins: int = Field(255, ge=2, description="with two_hot_heads: the bins, evenly spaced over [-20, 20] in symlog space (255)")
+    bounded_normal_actor: bool = Field(
+        False, description="the actor is a Gaussian with mean tanh(m) and std (actor_max_std - behavior.actor_min_std) "
+        "sigmoid(s + 2) + behavior.actor_min_std, its samples scaled back onto +-1 where they leave it (actor_dist: "
+        "normal); false: the tanh-squashed Gaussian of behavior.actor_mean_scale and actor_init_std (Dreamer v1)"
+    )
+    actor_max_std: PositiveFloat = Field(1.0, description="with bounded_normal_actor: the actor's largest std (actor_max_std 1.0)")
     return_normalisation: bool = Field(
         False, description="the actor maximises the advantage (R - v) / max(1, P_high - P_low) of its lambda-returns R, "
         "P each an EMA of a percentile of the batch's returns (reward_EMA: RewardEMA); false: the raw returns"

@@ -234,6 +234,42 @@ _LOG_2 = math.log(2.0)
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
+class BoundedNormalActor(nn.Module):
+    """DreamerV3's continuous policy (``dreamer_v3.bounded_normal_actor``; dreamerv3-torch's ``actor_dist:
+    normal``, HRSSM's): a Gaussian whose mean is tanh-bounded and whose std is (max - min) sigmoid(raw + 2)
+    + min, on :class:`Actor`'s network. Samples are not squashed: an action beyond +-1 is scaled back
+    onto it by its own magnitude, held constant in the gradient (the reference's RSSM does this to each
+    action it reads, and the environment clips). Entropy, log-probability and mode are the Gaussian's."""
+
+    def __init__(self, latent_size: int, hidden_size: int, action_dim: int, min_std: float = 0.1, max_std: float = 1.0) -> None:
+        super().__init__()
+        self.net = mlp(latent_size, hidden_size, 2 * action_dim, hidden_layers=4)
+        self.min_std, self.max_std = min_std, max_std
+
+    def gaussian(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean (within +-1) and std of the Gaussian."""
+        mean, raw_std = self.net(latent).float().chunk(2, -1)
+        return torch.tanh(mean), (self.max_std - self.min_std) * torch.sigmoid(raw_std + 2.0) + self.min_std
+
+    def sample(self, latent: torch.Tensor) -> torch.Tensor:
+        """A reparameterised action sample, each dimension scaled back into [-1, 1] where it left it."""
+        mean, std = self.gaussian(latent)
+        action = mean + std * torch.randn_like(mean)
+        return action / action.abs().clamp(min=1.0).detach()
+
+    def mode(self, latent: torch.Tensor) -> torch.Tensor:
+        """The Gaussian's mean."""
+        return self.gaussian(latent)[0]
+
+    def log_prob(self, mean: torch.Tensor, std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """log N(action; mean, std), summed over the action dimension."""
+        return (-0.5 * ((action - mean) / std).square() - std.log() - _HALF_LOG_2PI).sum(-1)
+
+    def entropy(self, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+        """The Gaussian's entropy, summed over the action dimension (bounded below by the min std's)."""
+        return (std.log() + 0.5 + _HALF_LOG_2PI).sum(-1)
+
+
 def tanh_gaussian_log_prob(noise: torch.Tensor, pre_tanh: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
     """log p(tanh(x)) for x = mean + std * noise, summed over the action dimension.
 

@@ -1,6 +1,7 @@
-"""The DreamerV3 backbone parts (the ``dreamer_v3`` section): discrete latents and symlog two-hot heads.
+"""The DreamerV3 backbone parts (the ``dreamer_v3`` section): discrete latents, symlog two-hot heads and
+the bounded Gaussian actor.
 
-Return normalisation, the third part, is tested with HRSSM (``test_hrssm.py``), the preset that uses all three.
+Return normalisation, the other part, is tested with HRSSM (``test_hrssm.py``), the preset that uses them all.
 """
 
 import math
@@ -11,7 +12,7 @@ import torch
 from minco_cli.trainer import losses as L
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.config import ConfigError
-from minco_cli.trainer.networks import ScalarHead, TwoHotHead
+from minco_cli.trainer.networks import Actor, BoundedNormalActor, ScalarHead, TwoHotHead
 from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.rssm import RSSM, Categorical, unimix_log_probabilities
 from minco_cli.trainer.world_model import WorldModel
@@ -141,6 +142,7 @@ def test_the_default_backbone_is_unchanged(tiny_config):
     config = tiny_config("minco")
     model = WorldModel.from_config(config, action_dim=2)
     assert type(model.reward_head) is ScalarHead and model.rssm.classes is None
+    assert type(Agent(config, 2, torch.device("cpu")).behavior.actor) is Actor
     assert "dreamer_v3" not in config.to_dict()  # old job hashes stay valid
 
 
@@ -161,3 +163,58 @@ def test_the_hrssm_preset_uses_discrete_latents_and_two_hot_heads():
     dreamer_v3 = resolve_config("hrssm", "dmc_distracted:walker-walk").dreamer_v3
     assert (dreamer_v3.discrete_classes, dreamer_v3.unimix, dreamer_v3.two_hot_heads, dreamer_v3.two_hot_bins) == (32, 0.01, True, 255)
     assert dreamer_v3.return_normalisation
+    assert dreamer_v3.bounded_normal_actor and dreamer_v3.actor_max_std == 1.0
+
+
+# ---- the bounded Gaussian actor --------------------------------------------------------------
+
+
+def bounded_actor_with_output(mean_raw: float, std_raw: float) -> BoundedNormalActor:
+    """An actor whose network outputs (mean_raw, std_raw) whatever it reads."""
+    actor = BoundedNormalActor(latent_size=3, hidden_size=4, action_dim=1, min_std=0.1, max_std=1.0)
+    output = actor.net[-1]
+    torch.nn.init.zeros_(output.weight)
+    with torch.no_grad():
+        output.bias.copy_(torch.tensor([mean_raw, std_raw]))
+    return actor
+
+
+def test_the_bounded_actor_has_a_tanh_mean_and_a_sigmoid_std_between_its_bounds():
+    actor = bounded_actor_with_output(mean_raw=0.5, std_raw=-1.0)
+    mean, std = actor.gaussian(torch.zeros(2, 3))
+    torch.testing.assert_close(mean, torch.full((2, 1), math.tanh(0.5)))
+    torch.testing.assert_close(std, torch.full((2, 1), 0.9 / (1 + math.exp(-1.0)) + 0.1))  # sigmoid(-1 + 2)
+    torch.testing.assert_close(actor.mode(torch.zeros(2, 3)), mean)
+    for std_raw, bound in ((-50.0, 0.1), (50.0, 1.0)):
+        assert bounded_actor_with_output(0.0, std_raw).gaussian(torch.zeros(1, 3))[1].item() == pytest.approx(bound)
+
+
+def test_the_bounded_actor_scores_actions_with_the_gaussian_it_describes():
+    mean, std, action = torch.tensor([[0.2, -0.5]]), torch.tensor([[0.3, 1.0]]), torch.tensor([[0.5, 0.5]])
+    actor = BoundedNormalActor(3, 4, 2)
+    by_hand_log_prob = sum(-0.5 * ((a - m) / s) ** 2 - math.log(s) - 0.5 * math.log(2 * math.pi) for a, m, s in ((0.5, 0.2, 0.3), (0.5, -0.5, 1.0)))
+    by_hand_entropy = sum(0.5 + 0.5 * math.log(2 * math.pi) + math.log(s) for s in (0.3, 1.0))
+    assert actor.log_prob(mean, std, action).item() == pytest.approx(by_hand_log_prob)
+    assert actor.entropy(mean, std).item() == pytest.approx(by_hand_entropy)
+
+
+def test_bounded_actor_samples_beyond_one_are_scaled_back_with_the_gradient_of_the_sample():
+    actor = bounded_actor_with_output(mean_raw=3.0, std_raw=50.0)  # mean tanh(3) = 0.995, std 1
+    samples = actor.sample(torch.zeros(4000, 3))
+    assert samples.abs().max().item() <= 1.0
+    assert 0.4 < (samples == 1.0).float().mean().item() < 0.6  # about half of N(0.995, 1) lies above 1
+    # one sample above 1: a / |a| with |a| held constant, so its gradient is the unscaled one over |a|
+    torch.manual_seed(3)
+    noise = torch.randn(1, 1).item()
+    assert noise > 0.1
+    torch.manual_seed(3)
+    sample = actor.sample(torch.zeros(1, 3))
+    (gradient,) = torch.autograd.grad(sample.sum(), actor.net[-1].bias)
+    unscaled = math.tanh(3.0) + noise
+    assert sample.item() == pytest.approx(1.0)
+    assert gradient[0].item() == pytest.approx((1 - math.tanh(3.0) ** 2) / unscaled, rel=1e-5)
+
+
+def test_the_hrssm_agent_acts_with_the_bounded_actor(tiny_config):
+    agent = Agent(tiny_config("hrssm"), 2, torch.device("cpu"))
+    assert type(agent.behavior.actor) is BoundedNormalActor
