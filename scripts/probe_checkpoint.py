@@ -21,6 +21,10 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   made on the simulator itself, from states a uniformly random policy reaches: the figures a
   perfect model would print there, i.e. how much the horizon's rewards depend on the actions at all;
   and the returns of fixed policies (zero, a small and a full constant push, uniformly random).
+- ``state-readout`` (toy and DMC tasks): a ridge regression from the checkpoint's filtered latent to
+  the simulator's true state (the toy point's x, y and distance to the target; a DMC task's state
+  observation), on episodes of uniformly random actions, scored on held-out steps:
+  does the latent encode the state the policy needs, or only what the reward needs?
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
 from minco_cli.trainer.replay import SequenceReplay
 from minco_cli.trainer.rssm import Rollout
 from minco_cli.trainer.run import load_run_config
-from minco_cli.trainer.world_model import Batch
+from minco_cli.trainer.world_model import Batch, preprocess
 
 
 class ConstantPolicy:
@@ -394,6 +398,64 @@ def probe_action_effect(config: RunConfig, starts: int, episodes: int) -> Action
     return effect
 
 
+def true_state(env: Any) -> tuple[list[str], np.ndarray]:
+    """The names and values of the simulator state under an environment's wrappers (each keeps the
+    one it wraps as ``env``): the toy point's position and distance to the target, or a DMC task's
+    state observation (:meth:`DMCEnv.state_observation`)."""
+    while not hasattr(env, "position") and not hasattr(env, "state_observation"):
+        if not hasattr(env, "env"):
+            raise SystemExit("state-readout needs a toy or dm-control task")
+        env = env.env
+    if hasattr(env, "position"):
+        position = env.position
+        return ["x", "y", "distance to target"], np.r_[position, np.linalg.norm(position - env.target)]
+    observation = env.state_observation()
+    names = [f"{key}[{index}]" for key, values in observation.items() for index in range(len(values))]
+    return names, np.concatenate(list(observation.values()))
+
+
+def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str, float]:
+    """Held-out R^2 of a ridge regression (penalty ``ridge``) from the checkpoint's filtered policy
+    latent to :func:`true_state`, fitted on the first 3/4 of the steps of ``episodes`` evaluation
+    episodes of uniformly random actions and scored on the rest (1 is a perfect read-out, 0 no better
+    than the mean)."""
+    probe.load_agent()
+    agent, model = probe.agent, probe.agent.world_model
+    env, rng = make_env(probe.config.env, seed=probe.config.seed, mode="eval"), np.random.default_rng(0)
+    latents, states, names = [], [], []
+    try:
+        for episode in range(episodes):
+            frame, _ = env.reset(seed=100 + episode)
+            policy_state, done = agent.initial_policy_state(), False
+            while not done:
+                with torch.no_grad():
+                    filtered = model.filter_step(policy_state.latents, policy_state.action, preprocess(torch.as_tensor(frame)[None]))
+                    latents.append(model.policy_latent(filtered)[0].numpy())
+                names, state = true_state(env)
+                states.append(state)
+                action = rng.uniform(-1, 1, env.action_dim).astype(np.float32)
+                policy_state = type(policy_state)(filtered, torch.as_tensor(action)[None])
+                frame, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+    finally:
+        env.close()
+    features, targets = np.c_[np.array(latents), np.ones(len(latents))], np.array(states)
+    fit = np.arange(len(features)) < int(0.75 * len(features))
+    weights = np.linalg.solve(features[fit].T @ features[fit] + ridge * np.eye(features.shape[1]), features[fit].T @ targets[fit])
+    residual = ((features[~fit] @ weights - targets[~fit]) ** 2).sum(0)
+    spread = ((targets[~fit] - targets[~fit].mean(0)) ** 2).sum(0)
+    return {name: float(1.0 - error / total) if total > 0 else float("nan") for name, error, total in zip(names, residual, spread)}
+
+
+def probe_state_readout(probe: Probe, episodes: int) -> dict[str, float]:
+    """:func:`state_readout`, printed."""
+    scores = state_readout(probe, episodes)
+    print(f"held-out R^2 of a ridge read-out of the true state from the filtered latent ({episodes} random-action episodes):")
+    for name, score in scores.items():
+        print(f"  {name}: {score:.3f}")
+    return scores
+
+
 def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
     probe.load_world_model()
     agent, length = probe.agent, probe.config.schedule.sequence_length
@@ -423,12 +485,12 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect"])
+    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect", "state-readout"])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor: print every this many steps")
-    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy")
+    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout: random-action episodes")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
     parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences; action-effect: start states")
@@ -448,6 +510,8 @@ def main() -> int:
         probe_reward_fit(probe, args.steps, args.every)
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
+    elif args.probe == "state-readout":
+        probe_state_readout(probe, args.episodes)
     else:
         probe_actor(probe, args.steps, args.every, args.episodes)
     return 0

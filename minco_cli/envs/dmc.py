@@ -123,6 +123,11 @@ class DMCEnv:
         """The dm-control physics (for rendering paths and tests)."""
         return self._env.physics
 
+    def state_observation(self) -> dict[str, np.ndarray]:
+        """The task's own state observation (dm-control's ``get_observation``: cartpole's cart position,
+        the pole's cosine and sine, and their velocities), for probes that compare a latent with it."""
+        return {name: np.atleast_1d(value).astype(np.float64).ravel() for name, value in self._env.task.get_observation(self.physics).items()}
+
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             # The task draws the initial state from its own RandomState.

@@ -62,6 +62,16 @@ class ToyReach:
         grid = (np.arange(image_size) + 0.5) / image_size
         self._xs, self._ys = np.meshgrid(grid, grid)
 
+    @property
+    def position(self) -> np.ndarray:
+        """The point's (x, y) in [0, 1] (for probes that compare a latent with the true state)."""
+        return self._position.copy()
+
+    @property
+    def target(self) -> np.ndarray:
+        """The target's (x, y), fixed."""
+        return _TARGET.copy()
+
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)

@@ -158,3 +158,29 @@ def test_fixed_policies_on_cartpole_balance_keep_the_pole_up_longest_by_doing_no
     assert all(len(values) == 2 and all(0.0 <= value <= 300 for value in values) for values in returns.values())
     # a full push drives the cart off centre and drops the pole; no push keeps it balanced longest
     assert min(returns["zero"]) > max(returns["constant +1"])
+
+
+def test_the_true_state_is_read_under_the_wrappers():
+    from minco_cli.envs import make_env
+    from minco_cli.trainer.presets import resolve_config
+
+    toy = make_env(resolve_config("minco", "toy:reach", 0).env, seed=0)
+    toy.reset(seed=1)
+    names, state = probes.true_state(toy)
+    assert names == ["x", "y", "distance to target"]
+    assert state[2] == pytest.approx(np.linalg.norm(state[:2] - toy.env.target))
+    cartpole = make_env(resolve_config("minco", "dmc:cartpole-balance", 0).env, seed=0)
+    cartpole.reset(seed=1)
+    names, state = probes.true_state(cartpole)
+    # cart position, the pole's cosine and sine, and the two velocities
+    assert names == ["position[0]", "position[1]", "position[2]", "velocity[0]", "velocity[1]"]
+    assert state[1] ** 2 + state[2] ** 2 == pytest.approx(1.0)
+    cartpole.close()
+
+
+def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir):
+    before = (run_dir / "checkpoint" / "state.pt").read_bytes()
+    scores = probes.state_readout(probes.Probe(run_dir, {}), episodes=4)
+    assert list(scores) == ["x", "y", "distance to target"]
+    assert all(math.isfinite(score) and score <= 1.0 for score in scores.values())
+    assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
