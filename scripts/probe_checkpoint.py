@@ -44,7 +44,7 @@ from minco_cli.envs.dmc import DMCEnv
 from minco_cli.envs.registry import parse_task_id
 from minco_cli.runner.overrides import parse_assignments
 from minco_cli.trainer import losses as L
-from minco_cli.trainer.agent import Agent
+from minco_cli.trainer.agent import Agent, PolicyState
 from minco_cli.trainer.branches import BranchState, Policy
 from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
 from minco_cli.trainer.replay import SequenceReplay
@@ -434,7 +434,7 @@ def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str,
                 names, state = true_state(env)
                 states.append(state)
                 action = rng.uniform(-1, 1, env.action_dim).astype(np.float32)
-                policy_state = type(policy_state)(filtered, torch.as_tensor(action)[None])
+                policy_state = PolicyState(filtered, torch.as_tensor(action)[None])
                 frame, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
     finally:

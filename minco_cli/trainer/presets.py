@@ -143,11 +143,12 @@ _ISO_DREAM: dict[str, Any] = {
 
 # HRSSM (Sun et al., ICML 2024) as its official code runs DMC: bit1029public/HRSSM, configs.yaml "defaults" +
 # "dmc_vision" and dreamer.py's arguments (see minco_cli/trainer/hrssm.py for the parts). Its backbone is
-# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared backbone with three DreamerV3 parts
+# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared backbone with four DreamerV3 parts
 # switched on (the dreamer_v3 section): discrete latents (32 categoricals of 32 classes, 1% unimix,
 # straight-through samples), symlog two-hot reward and value heads (255 bins, zero-initialised outputs),
 # return normalisation and the Gaussian actor with tanh mean and std 0.9 sigmoid(x + 2) + 0.1 (actor_dist
-# normal, min 0.1, max 1; samples scaled back onto +-1, as its RSSM does to each action). The backbone still differs from DreamerV3 in: a zero initial latent (learned, tanh(W)),
+# normal, min 0.1, max 1; samples scaled back onto +-1, as its RSSM does to each action). The backbone still
+# differs from DreamerV3 in: a zero initial latent (learned, tanh(W)),
 # ELU MLPs and a plain GRU without normalisation (LayerNorm + SiLU, a layer-norm GRU), ReLU convolutions to
 # 2 x 2 x 256 = 1024 features (LayerNorm + SiLU to 4 x 4 x 256), reward and value heads of 3 hidden layers
 # (2 layers of 512 units), no continuation head (cont, scale 1, whose discounts also weight the actor and value
