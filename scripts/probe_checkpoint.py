@@ -21,10 +21,11 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   made on the simulator itself, from states a uniformly random policy reaches: the figures a
   perfect model would print there, i.e. how much the horizon's rewards depend on the actions at all;
   and the returns of fixed policies (zero, a small and a full constant push, uniformly random).
-- ``state-readout`` (toy and DMC tasks): a ridge regression from the checkpoint's filtered latent to
-  the simulator's true state (the toy point's x, y and distance to the target; a DMC task's state
-  observation), on episodes of uniformly random actions, scored on held-out steps:
-  does the latent encode the state the policy needs, or only what the reward needs?
+- ``state-readout`` (toy and DMC tasks): a ridge regression from the checkpoint's filtered latent,
+  and one from the encoder's embedding of the frame alone, to the simulator's true state (the toy
+  point's x, y and distance to the target; a DMC task's state observation), on episodes of
+  uniformly random actions, scored on held-out steps: does the latent encode the state the policy
+  needs, or only what the reward needs, and does the encoder see what the latent lacks?
 """
 
 from __future__ import annotations
@@ -414,23 +415,40 @@ def true_state(env: Any) -> tuple[list[str], np.ndarray]:
     return names, np.concatenate(list(observation.values()))
 
 
-def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str, float]:
-    """Held-out R^2 of a ridge regression (penalty ``ridge``) from the checkpoint's filtered policy
-    latent to :func:`true_state`, fitted on the first 3/4 of the steps of ``episodes`` evaluation
-    episodes of uniformly random actions and scored on the rest (1 is a perfect read-out, 0 no better
-    than the mean)."""
+def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], ridge: float) -> dict[str, float]:
+    """Held-out R^2 per target column of a ridge regression (penalty ``ridge``, with a bias) fitted on
+    the first 3/4 of the rows and scored on the rest (1 is a perfect read-out, 0 no better than the mean)."""
+    features = np.c_[features, np.ones(len(features))]
+    fit = np.arange(len(features)) < int(0.75 * len(features))
+    weights = np.linalg.solve(features[fit].T @ features[fit] + ridge * np.eye(features.shape[1]), features[fit].T @ targets[fit])
+    residual = ((features[~fit] @ weights - targets[~fit]) ** 2).sum(0)
+    spread = ((targets[~fit] - targets[~fit].mean(0)) ** 2).sum(0)
+    return {name: float(1.0 - error / total) if total > 0 else float("nan") for name, error, total in zip(names, residual, spread)}
+
+
+def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str, dict[str, float]]:
+    """:func:`ridge_readout` of :func:`true_state` from the checkpoint's filtered policy latent
+    (``latent``) and from the encoders' embeddings of the frame alone (``embedding``), on the steps of
+    ``episodes`` evaluation episodes of uniformly random actions.
+
+    A frame shows positions, not velocities, so the embedding's velocity scores are low by nature; a
+    position the embedding holds and the latent does not is one the RSSM's posterior drops.
+    """
     probe.load_agent()
     agent, model = probe.agent, probe.agent.world_model
     env, rng = make_env(probe.config.env, seed=probe.config.seed, mode="eval"), np.random.default_rng(0)
-    latents, states, names = [], [], []
+    features: dict[str, list[np.ndarray]] = {"latent": [], "embedding": []}
+    states, names = [], []
     try:
         for episode in range(episodes):
             frame, _ = env.reset(seed=100 + episode)
             policy_state, done = agent.initial_policy_state(), False
             while not done:
                 with torch.no_grad():
-                    filtered = model.filter_step(policy_state.latents, policy_state.action, preprocess(torch.as_tensor(frame)[None]))
-                    latents.append(model.policy_latent(filtered)[0].numpy())
+                    images = preprocess(torch.as_tensor(frame)[None])
+                    filtered = model.filter_step(policy_state.latents, policy_state.action, images)
+                    features["latent"].append(model.policy_latent(filtered)[0].numpy())
+                    features["embedding"].append(torch.cat([encoder(images) for encoder in model.encoders.values()], -1)[0].float().numpy())
                 names, state = true_state(env)
                 states.append(state)
                 action = rng.uniform(-1, 1, env.action_dim).astype(np.float32)
@@ -439,20 +457,17 @@ def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str,
                 done = terminated or truncated
     finally:
         env.close()
-    features, targets = np.c_[np.array(latents), np.ones(len(latents))], np.array(states)
-    fit = np.arange(len(features)) < int(0.75 * len(features))
-    weights = np.linalg.solve(features[fit].T @ features[fit] + ridge * np.eye(features.shape[1]), features[fit].T @ targets[fit])
-    residual = ((features[~fit] @ weights - targets[~fit]) ** 2).sum(0)
-    spread = ((targets[~fit] - targets[~fit].mean(0)) ** 2).sum(0)
-    return {name: float(1.0 - error / total) if total > 0 else float("nan") for name, error, total in zip(names, residual, spread)}
+    targets = np.array(states)
+    return {source: ridge_readout(np.array(rows), targets, names, ridge) for source, rows in features.items()}
 
 
-def probe_state_readout(probe: Probe, episodes: int) -> dict[str, float]:
-    """:func:`state_readout`, printed."""
+def probe_state_readout(probe: Probe, episodes: int) -> dict[str, dict[str, float]]:
+    """:func:`state_readout`, printed as a table."""
     scores = state_readout(probe, episodes)
-    print(f"held-out R^2 of a ridge read-out of the true state from the filtered latent ({episodes} random-action episodes):")
-    for name, score in scores.items():
-        print(f"  {name}: {score:.3f}")
+    print(f"held-out R^2 of a ridge read-out of the true state ({episodes} random-action episodes):")
+    print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}")
+    for name in scores["latent"]:
+        print(f"  {name:<20} {scores['latent'][name]:>8.3f} {scores['embedding'][name]:>10.3f}")
     return scores
 
 

@@ -178,9 +178,20 @@ def test_the_true_state_is_read_under_the_wrappers():
     cartpole.close()
 
 
+def test_the_ridge_readout_scores_a_linear_target_near_one_and_noise_near_zero():
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(400, 6))
+    targets = np.c_[features @ np.arange(1.0, 7.0) + 3.0, rng.normal(size=400)]
+    scores = probes.ridge_readout(features, targets, ["linear", "noise"], ridge=1.0)
+    assert scores["linear"] > 0.999
+    assert abs(scores["noise"]) < 0.1
+
+
 def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir):
     before = (run_dir / "checkpoint" / "state.pt").read_bytes()
     scores = probes.state_readout(probes.Probe(run_dir, {}), episodes=4)
-    assert list(scores) == ["x", "y", "distance to target"]
-    assert all(math.isfinite(score) and score <= 1.0 for score in scores.values())
+    assert list(scores) == ["latent", "embedding"]
+    for by_variable in scores.values():
+        assert list(by_variable) == ["x", "y", "distance to target"]
+        assert all(math.isfinite(score) and score <= 1.0 for score in by_variable.values())
     assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
