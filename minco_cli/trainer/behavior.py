@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -12,7 +13,7 @@ from torch import nn
 from . import losses as L
 from .branches import BranchState, Imaginer
 from .config import BehaviorConfig, DreamerV3Config
-from .networks import Actor, BoundedNormalActor, TwoHotHead, scalar_head
+from .networks import Actor, BoundedNormalActor, TwoHotHead, ema_update_, scalar_head
 
 
 @contextmanager
@@ -109,6 +110,9 @@ class ActorCritic(nn.Module):
                 samples=config.action_samples,
             )
         self.value = scalar_head(feature_size, hidden_size, dreamer_v3)
+        self.slow_value_fraction = dreamer_v3.slow_value_fraction
+        # registered only when on, like return_scale; the value optimiser never trains it
+        self.slow_value = copy.deepcopy(self.value).requires_grad_(False) if self.slow_value_fraction is not None else None
 
     def features(self, latent: torch.Tensor) -> torch.Tensor:
         """What actor and value read of a policy latent."""
@@ -183,8 +187,22 @@ class ActorCritic(nn.Module):
 
     def value_loss(self, latent: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input
-        network, if any, trains here)."""
+        network, if any, trains here) and, with a slow value, on the slow value's predictions too."""
         features = self.features(latent[:-1].detach())
+        loss = self._value_nll(features, returns)
+        if self.slow_value is not None:
+            with torch.no_grad():
+                slow_prediction = self.slow_value(features)
+            loss = loss + self._value_nll(features, slow_prediction)
+        return loss
+
+    def _value_nll(self, features: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         if isinstance(self.value, TwoHotHead):
-            return L.two_hot_value_loss(self.value.logits(features), returns, self.value.bins)
-        return L.value_loss(self.value(features), returns)
+            return L.two_hot_value_loss(self.value.logits(features), target, self.value.bins)
+        return L.value_loss(self.value(features), target)
+
+    def update_slow_value(self) -> None:
+        """After a value step: the slow value moves ``slow_value_fraction`` of the way toward the value."""
+        if self.slow_value is not None:
+            assert self.slow_value_fraction is not None
+            ema_update_(self.value, self.slow_value, self.slow_value_fraction)

@@ -393,6 +393,11 @@ class DreamerV3Config(_Section):
         "normal); false: the tanh-squashed Gaussian of behavior.actor_mean_scale and actor_init_std (Dreamer v1)"
     )
     actor_max_std: PositiveFloat = Field(1.0, description="with bounded_normal_actor: the actor's largest std (actor_max_std 1.0)")
+    slow_value_fraction: float | None = Field(
+        None, gt=0, le=1, description="a slow copy of the value, moved this fraction toward it after every value step; "
+        "the value loss adds the value's NLL of the slow copy's prediction, which holds the value near its recent "
+        "past (slow_value_target True, slow_target_update 1, slow_target_fraction 0.02); null: no slow copy"
+    )
     return_normalisation: bool = Field(
         False, description="the actor maximises the advantage (R - v) / max(1, P_high - P_low) of its lambda-returns R, "
         "P each an EMA of a percentile of the batch's returns (reward_EMA: RewardEMA); false: the raw returns"

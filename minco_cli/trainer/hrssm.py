@@ -45,6 +45,7 @@ from torch.nn import functional as F
 from . import losses as L
 from .branches import BranchState
 from .config import RunConfig
+from .networks import ema_update_
 from .world_model import Batch, RewardAdversaryFit, WorldModel, WorldModelOutput, preprocess
 
 
@@ -64,13 +65,6 @@ def cube_mask(steps: int, image_size: int, patch_size: int, ratio: float, block_
     grid_masks = (ranks < int(ratio * cells)).float().reshape(blocks, 1, grid, grid)
     masks = F.interpolate(grid_masks, size=(image_size, image_size), mode="nearest")[:, 0]
     return masks.repeat_interleave(block_steps, 0)[:steps]
-
-
-@torch.no_grad()
-def ema_update_(online: nn.Module, target: nn.Module, tau: float) -> None:
-    """target <- tau * online + (1 - tau) * target, parameter by parameter (``soft_update_params``)."""
-    for online_parameter, target_parameter in zip(online.parameters(), target.parameters(), strict=True):
-        target_parameter.lerp_(online_parameter, tau)
 
 
 @dataclass

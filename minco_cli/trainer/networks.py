@@ -19,6 +19,7 @@ from torch.nn import functional as F
 from .config import DreamerV3Config
 from .losses import symexp
 
+
 class Encoder(nn.Module):
     """4 conv layers (``depth`` x 1/2/4/8 channels, kernel 4, stride 2, ReLU): 64x64x3 -> features.
 
@@ -280,6 +281,14 @@ def tanh_gaussian_log_prob(noise: torch.Tensor, pre_tanh: torch.Tensor, std: tor
     """
     log_det_jacobian = 2.0 * (_LOG_2 - pre_tanh - F.softplus(-2.0 * pre_tanh))
     return (-0.5 * noise.square() - std.log() - _HALF_LOG_2PI - log_det_jacobian).sum(-1)
+
+
+@torch.no_grad()
+def ema_update_(online: nn.Module, target: nn.Module, tau: float) -> None:
+    """target <- tau * online + (1 - tau) * target, parameter by parameter (HRSSM's ``soft_update_params``,
+    DreamerV3's slow value)."""
+    for online_parameter, target_parameter in zip(online.parameters(), target.parameters(), strict=True):
+        target_parameter.lerp_(online_parameter, tau)
 
 
 def init_log_beta(init_beta: float) -> nn.Parameter:

@@ -143,16 +143,17 @@ _ISO_DREAM: dict[str, Any] = {
 
 # HRSSM (Sun et al., ICML 2024) as its official code runs DMC: bit1029public/HRSSM, configs.yaml "defaults" +
 # "dmc_vision" and dreamer.py's arguments (see minco_cli/trainer/hrssm.py for the parts). Its backbone is
-# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared backbone with four DreamerV3 parts
+# DreamerV3 (NM512/dreamerv3-torch); HRSSM's parts run here on the shared backbone with five DreamerV3 parts
 # switched on (the dreamer_v3 section): discrete latents (32 categoricals of 32 classes, 1% unimix,
 # straight-through samples), symlog two-hot reward and value heads (255 bins, zero-initialised outputs),
-# return normalisation and the Gaussian actor with tanh mean and std 0.9 sigmoid(x + 2) + 0.1 (actor_dist
-# normal, min 0.1, max 1; samples scaled back onto +-1, as its RSSM does to each action). The backbone still
-# differs from DreamerV3 in: a zero initial latent (learned, tanh(W)),
+# return normalisation, the Gaussian actor with tanh mean and std 0.9 sigmoid(x + 2) + 0.1 (actor_dist
+# normal, min 0.1, max 1; samples scaled back onto +-1, as its RSSM does to each action) and the slow value
+# (an EMA of the value, fraction 0.02 every update, whose predictions the value also regresses on). The
+# backbone still differs from DreamerV3 in: a zero initial latent (learned, tanh(W)),
 # ELU MLPs and a plain GRU without normalisation (LayerNorm + SiLU, a layer-norm GRU), ReLU convolutions to
 # 2 x 2 x 256 = 1024 features (LayerNorm + SiLU to 4 x 4 x 256), reward and value heads of 3 hidden layers
 # (2 layers of 512 units), no continuation head (cont, scale 1, whose discounts also weight the actor and value
-# losses), no slow value target (EMA 0.02 every update, also a regulariser of the value), an actor of 4 ELU
+# losses), an actor of 4 ELU
 # layers of the hidden size (2 of 512 units with LayerNorm + SiLU), PyTorch's default initialisation
 # (truncated normal), one Adam eps 1e-8 and one gradient clip 100 for all optimisers (actor and value eps
 # 1e-5; model clip 1000); and, in the loop, one environment (4), no pretraining burst of 100 gradient steps
@@ -194,6 +195,8 @@ _HRSSM: dict[str, Any] = {
     "dreamer_v3.return_normalisation": True,
     # actor_dist normal, actor_min_std 0.1 (behavior.actor_min_std's default), actor_max_std 1.0
     "dreamer_v3.bounded_normal_actor": True,
+    # slow_value_target True, slow_target_update 1, slow_target_fraction 0.02
+    "dreamer_v3.slow_value_fraction": 0.02,
     "schedule.batch_size": 16,  # batch_size 16
     "schedule.sequence_length": 64,  # batch_length 64
     "schedule.train_steps": 250,  # train_ratio 512 at batch 16 x 64: one gradient step per 2 agent steps

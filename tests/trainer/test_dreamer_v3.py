@@ -1,5 +1,5 @@
-"""The DreamerV3 backbone parts (the ``dreamer_v3`` section): discrete latents, symlog two-hot heads and
-the bounded Gaussian actor.
+"""The DreamerV3 backbone parts (the ``dreamer_v3`` section): discrete latents, symlog two-hot heads,
+the bounded Gaussian actor and the slow value.
 
 Return normalisation, the other part, is tested with HRSSM (``test_hrssm.py``), the preset that uses them all.
 """
@@ -164,6 +164,7 @@ def test_the_hrssm_preset_uses_discrete_latents_and_two_hot_heads():
     assert (dreamer_v3.discrete_classes, dreamer_v3.unimix, dreamer_v3.two_hot_heads, dreamer_v3.two_hot_bins) == (32, 0.01, True, 255)
     assert dreamer_v3.return_normalisation
     assert dreamer_v3.bounded_normal_actor and dreamer_v3.actor_max_std == 1.0
+    assert dreamer_v3.slow_value_fraction == 0.02
 
 
 # ---- the bounded Gaussian actor --------------------------------------------------------------
@@ -218,3 +219,54 @@ def test_bounded_actor_samples_beyond_one_are_scaled_back_with_the_gradient_of_t
 def test_the_hrssm_agent_acts_with_the_bounded_actor(tiny_config):
     agent = Agent(tiny_config("hrssm"), 2, torch.device("cpu"))
     assert type(agent.behavior.actor) is BoundedNormalActor
+
+
+# ---- the slow value --------------------------------------------------------------------------
+
+
+def constant_output(head: torch.nn.Module, value: float) -> None:
+    """Make a Gaussian value head output ``value`` whatever it reads."""
+    output = head.net[-1]
+    with torch.no_grad():
+        output.weight.zero_()
+        output.bias.fill_(value)
+
+
+def gaussian_slow_value_agent(tiny_config) -> Agent:
+    config = tiny_config("dreamer", **{"dreamer_v3.slow_value_fraction": 0.25})
+    return Agent(config, 2, torch.device("cpu"))
+
+
+def test_the_slow_value_starts_as_the_value_and_moves_its_fraction_toward_it(tiny_config):
+    behavior = gaussian_slow_value_agent(tiny_config).behavior
+    for value_parameter, slow_parameter in zip(behavior.value.parameters(), behavior.slow_value.parameters(), strict=True):
+        torch.testing.assert_close(slow_parameter, value_parameter)
+        assert not slow_parameter.requires_grad
+    constant_output(behavior.value, 2.0)
+    constant_output(behavior.slow_value, 1.0)
+    behavior.update_slow_value()
+    assert behavior.slow_value.net[-1].bias.item() == pytest.approx(0.25 * 2.0 + 0.75 * 1.0)
+    slow_ids = {id(parameter) for parameter in behavior.slow_value.parameters()}
+    assert not slow_ids & {id(parameter) for parameter in behavior.critic_parameters()}
+
+
+def test_the_value_loss_adds_the_nll_of_the_slow_values_prediction(tiny_config):
+    behavior = gaussian_slow_value_agent(tiny_config).behavior
+    constant_output(behavior.value, 2.0)
+    constant_output(behavior.slow_value, 1.0)
+    latent = torch.zeros(4, 3, behavior.value.net[0].in_features)
+    returns = torch.tensor([[0.0, 1.0, 2.0]] * 3)
+    half_log_2pi = 0.5 * math.log(2 * math.pi)
+    by_hand = sum(0.5 * (2.0 - r) ** 2 + half_log_2pi for r in (0.0, 1.0, 2.0)) / 3 + 0.5 * (2.0 - 1.0) ** 2 + half_log_2pi
+    loss = behavior.value_loss(latent, returns)
+    assert loss.item() == pytest.approx(by_hand)
+    loss.backward()
+    assert all(parameter.grad is None for parameter in behavior.slow_value.parameters())
+
+
+def test_without_a_slow_value_the_value_loss_is_the_regression_on_the_returns_alone(tiny_config):
+    behavior = Agent(tiny_config("dreamer"), 2, torch.device("cpu")).behavior
+    assert behavior.slow_value is None
+    constant_output(behavior.value, 2.0)
+    latent = torch.zeros(2, 1, behavior.value.net[0].in_features)
+    assert behavior.value_loss(latent, torch.tensor([[0.0]])).item() == pytest.approx(0.5 * 4.0 + 0.5 * math.log(2 * math.pi))

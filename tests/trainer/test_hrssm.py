@@ -16,7 +16,8 @@ from minco_cli.trainer import losses as L
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.bench import time_trainer
 from minco_cli.trainer.config import ConfigError
-from minco_cli.trainer.hrssm import HRSSMWorldModel, cube_mask, ema_update_
+from minco_cli.trainer.hrssm import HRSSMWorldModel, cube_mask
+from minco_cli.trainer.networks import ema_update_
 from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.run import train
 from minco_cli.trainer.world_model import WorldModel, preprocess, weighted_total
