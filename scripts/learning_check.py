@@ -131,17 +131,23 @@ TOY_METHOD_OVERRIDES: dict[str, dict[str, Any]] = {
         "schedule.total_env_steps": 20_000,
     },
     # DreamerV3's 512-unit networks and small learning rates make 1,000 gradient steps too few and
-    # each of them slow: the other presets' 200-unit networks and the check's Dreamer learning rates.
-    # Its own entropy bonus 3e-4: the check's 0.01 is sized for raw returns; HRSSM's actor divides its
-    # advantages by the returns' spread (return normalisation), and with 0.01 the bonus outweighed
-    # them: the action entropy stayed at its initial 1.35 for 20,000 steps (final return 11.9).
+    # each of them slow: the other presets' 200-unit networks and Dreamer's actor and value learning
+    # rates. Model lr 3e-4 (at the check's 1e-3 the reward was poorly predicted: filtered correlation
+    # 0.31 to 0.74) and an entropy bonus of 3e-3 (HRSSM's actor divides its advantages by the returns'
+    # spread; with 0.01 the bonus outweighed them and the entropy never left its start). Gaussian state
+    # and heads instead of the discrete latents and two-hot heads: twice as fast per round, and the
+    # discrete variant has not been run this long. 40,000 steps: HRSSM's posterior takes in the
+    # point's position slowly (state-readout y 0.25 at 20,000 steps; the check then scores 53.4).
     "hrssm": {
         "network.belief_size": 200,
         "network.hidden_size": 200,
         "optim.actor_lr": 8e-5,
         "optim.value_lr": 8e-5,
-        "behavior.action_entropy_scale": 3e-4,
-        "schedule.total_env_steps": 20_000,
+        "optim.model_lr": 3e-4,
+        "behavior.action_entropy_scale": 3e-3,
+        "dreamer_v3.discrete_classes": None,
+        "dreamer_v3.two_hot_heads": False,
+        "schedule.total_env_steps": 40_000,
     },
 }
 
