@@ -189,17 +189,20 @@ class ActorCritic(nn.Module):
         """Regress v(s_t) on the lambda-returns of the imagined states that have one (the input
         network, if any, trains here) and, with a slow value, on the slow value's predictions too."""
         features = self.features(latent[:-1].detach())
-        loss = self._value_nll(features, returns)
+        # one forward of the value serves both targets
+        output = self.value.logits(features) if isinstance(self.value, TwoHotHead) else self.value(features)
+        loss = self._value_nll(output, returns)
         if self.slow_value is not None:
             with torch.no_grad():
                 slow_prediction = self.slow_value(features)
-            loss = loss + self._value_nll(features, slow_prediction)
+            loss = loss + self._value_nll(output, slow_prediction)
         return loss
 
-    def _value_nll(self, features: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    def _value_nll(self, output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The value's NLL of ``target``; ``output`` is the head's logits (two-hot) or its prediction."""
         if isinstance(self.value, TwoHotHead):
-            return L.two_hot_value_loss(self.value.logits(features), target, self.value.bins)
-        return L.value_loss(self.value(features), target)
+            return L.two_hot_value_loss(output, target, self.value.bins)
+        return L.value_loss(output, target)
 
     def update_slow_value(self) -> None:
         """After a value step: the slow value moves ``slow_value_fraction`` of the way toward the value."""
