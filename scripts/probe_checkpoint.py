@@ -8,7 +8,9 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
 - ``reward-fit``: a fresh agent of the run's config (``--set`` changes it) trains its world model
   on the checkpoint's replay, the last stored episode held out, and prints the held-out correlation
   of predicted and true rewards (and on it the slope and curvature of ``reward-action`` and the
-  summed errors of ``open-loop``): how fast does the latent learn the reward?
+  summed errors of ``open-loop``): how fast does the latent learn the reward? With
+  ``--readout-episodes N`` it also prints ``state-readout``'s scores of the fresh model as it trains
+  (from step 0, the untrained weights): how fast does the latent learn the state?
 - ``reward-action``: the model's predicted reward one imagined step after a constant action, from
   replay states, against a least-squares fit of the stored rewards on the action (with the previous
   reward standing in for the state): does the reward head know what an action costs?
@@ -45,7 +47,7 @@ from minco_cli.envs.dmc import DMCEnv
 from minco_cli.envs.registry import parse_task_id
 from minco_cli.runner.overrides import parse_assignments
 from minco_cli.trainer import losses as L
-from minco_cli.trainer.agent import Agent, PolicyState
+from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.branches import BranchState, Policy
 from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
 from minco_cli.trainer.replay import SequenceReplay
@@ -231,12 +233,23 @@ def held_out_correlation(probe: Probe, batch: Batch, rollouts: dict[str, Rollout
         return correlation(probe.agent.world_model.reward_prediction(rollouts), batch.rewards[:-1])
 
 
-def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, float]]:
+def print_readout(step: int, scores: dict[str, dict[str, float]]) -> None:
+    """One line of :func:`state_readout`'s scores: each variable's latent / embedding R^2."""
+    print(f"step {step}: state read-out R^2 (latent / embedding) " + ", ".join(
+        f"{name} {scores['latent'][name]:.2f} / {scores['embedding'][name]:.2f}" for name in scores["latent"]), flush=True)
+
+
+def probe_reward_fit(probe: Probe, steps: int, every: int, readout: ReadoutEpisodes | None = None) -> list[tuple[int, float]]:
+    """Train a fresh world model on the replay (the last episode held out) and print, every ``every``
+    steps, how well it predicts the held-out rewards; with ``readout`` episodes also the
+    :func:`state_readout` of the fresh model (at step 0 too: what untrained weights hold)."""
     length, batch_size = probe.config.schedule.sequence_length, probe.config.schedule.batch_size
     ids = probe.episode_ids
     train_starts = probe.sequence_starts(length, ids != ids.max())
     held_out = probe.sequence_starts(length, ids == ids.max())[:: max(1, length // 8)][:64]
     held_out_batch, rng, curve = probe.batch(held_out, length), np.random.default_rng(0), []
+    if readout is not None:
+        print_readout(0, state_readout(probe.agent, readout))
     for step in range(1, steps + 1):
         probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), 0, train_actor=False)
         if step % every == 0:
@@ -247,6 +260,8 @@ def probe_reward_fit(probe: Probe, steps: int, every: int) -> list[tuple[int, fl
             print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
                   f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action, open-loop "
                   f"sum error {imagined.own_sum_error:.2f} (random actions {imagined.random_sum_error:.2f})", flush=True)
+            if readout is not None:
+                print_readout(step, state_readout(probe.agent, readout))
     return curve
 
 
@@ -426,44 +441,71 @@ def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], r
     return {name: float(1.0 - error / total) if total > 0 else float("nan") for name, error, total in zip(names, residual, spread)}
 
 
-def state_readout(probe: Probe, episodes: int, ridge: float = 10.0) -> dict[str, dict[str, float]]:
-    """:func:`ridge_readout` of :func:`true_state` from the checkpoint's filtered policy latent
-    (``latent``) and from the encoders' embeddings of the frame alone (``embedding``), on the steps of
-    ``episodes`` evaluation episodes of uniformly random actions.
+@dataclass(frozen=True)
+class ReadoutEpisodes:
+    """Episodes of uniformly random actions for :func:`state_readout`, cut to the shortest one's
+    length T: the frames (E, T, H, W, C), the action that led to each frame (E, T, A; zero before
+    the first) and :func:`true_state` at each frame (E, T, S) with its names."""
+
+    frames: np.ndarray
+    actions: np.ndarray
+    states: np.ndarray
+    names: list[str]
+
+
+def readout_episodes(config: RunConfig, episodes: int) -> ReadoutEpisodes:
+    """``episodes`` evaluation episodes of the run's task (seeds 100, 101, ...) with uniformly random actions."""
+    env, rng = make_env(config.env, seed=config.seed, mode="eval"), np.random.default_rng(0)
+    recorded: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = []  # per episode: (frame, action, state)
+    names: list[str] = []
+    try:
+        for episode in range(episodes):
+            frame, _ = env.reset(seed=100 + episode)
+            action, done, steps = np.zeros(env.action_dim, np.float32), False, []
+            while not done:
+                names, state = true_state(env)
+                steps.append((frame, action, state))
+                action = rng.uniform(-1, 1, env.action_dim).astype(np.float32)
+                frame, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+            recorded.append(steps)
+    finally:
+        env.close()
+    length = min(len(steps) for steps in recorded)
+    frames, actions, states = (np.array([[step[part] for step in steps[:length]] for steps in recorded]) for part in range(3))
+    return ReadoutEpisodes(frames, actions, states, names)
+
+
+def state_readout(agent: Agent, episodes: ReadoutEpisodes, ridge: float = 10.0) -> dict[str, dict[str, float]]:
+    """:func:`ridge_readout` of the episodes' true state from the agent's filtered policy latent
+    (``latent``) and from the encoders' embeddings of the frame alone (``embedding``); the first
+    three quarters of the episodes fit the read-out, the rest score it.
 
     A frame shows positions, not velocities, so the embedding's velocity scores are low by nature; a
     position the embedding holds and the latent does not is one the RSSM's posterior drops.
     """
-    probe.load_agent()
-    agent, model = probe.agent, probe.agent.world_model
-    env, rng = make_env(probe.config.env, seed=probe.config.seed, mode="eval"), np.random.default_rng(0)
+    model = agent.world_model
+    count, length = episodes.frames.shape[:2]
+    latents = model.initial_latents(count, torch.device("cpu"))
     features: dict[str, list[np.ndarray]] = {"latent": [], "embedding": []}
-    states, names = [], []
-    try:
-        for episode in range(episodes):
-            frame, _ = env.reset(seed=100 + episode)
-            policy_state, done = agent.initial_policy_state(), False
-            while not done:
-                with torch.no_grad():
-                    images = preprocess(torch.as_tensor(frame)[None])
-                    filtered = model.filter_step(policy_state.latents, policy_state.action, images)
-                    features["latent"].append(model.policy_latent(filtered)[0].numpy())
-                    features["embedding"].append(torch.cat([encoder(images) for encoder in model.encoders.values()], -1)[0].float().numpy())
-                names, state = true_state(env)
-                states.append(state)
-                action = rng.uniform(-1, 1, env.action_dim).astype(np.float32)
-                policy_state = PolicyState(filtered, torch.as_tensor(action)[None])
-                frame, _, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
-    finally:
-        env.close()
-    targets = np.array(states)
-    return {source: ridge_readout(np.array(rows), targets, names, ridge) for source, rows in features.items()}
+    with torch.no_grad():
+        for step in range(length):  # all episodes filtered side by side, one frame each
+            images = preprocess(torch.as_tensor(episodes.frames[:, step]))
+            latents = model.filter_step(latents, torch.as_tensor(episodes.actions[:, step]), images)
+            features["latent"].append(model.policy_latent(latents).float().numpy())
+            features["embedding"].append(torch.cat([encoder(images) for encoder in model.encoders.values()], -1).float().numpy())
+    targets = episodes.states.reshape(count * length, -1)
+    # (T, E, D) -> episode-major rows, so that the fit and the score split between whole episodes
+    return {
+        source: ridge_readout(np.stack(rows, 1).reshape(count * length, -1), targets, episodes.names, ridge)
+        for source, rows in features.items()
+    }
 
 
 def probe_state_readout(probe: Probe, episodes: int) -> dict[str, dict[str, float]]:
-    """:func:`state_readout`, printed as a table."""
-    scores = state_readout(probe, episodes)
+    """:func:`state_readout` of the checkpoint's agent on ``episodes`` random-action episodes, printed as a table."""
+    probe.load_agent()
+    scores = state_readout(probe.agent, readout_episodes(probe.config, episodes))
     print(f"held-out R^2 of a ridge read-out of the true state ({episodes} random-action episodes):")
     print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}")
     for name in scores["latent"]:
@@ -506,6 +548,7 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor: print every this many steps")
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout: random-action episodes")
+    parser.add_argument("--readout-episodes", type=int, default=0, help="reward-fit: also print the state read-out on this many random-action episodes (0: none)")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
     parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences; action-effect: start states")
@@ -522,7 +565,8 @@ def main() -> int:
     elif args.probe == "reward-action":
         probe_reward_action(probe, args.sequences)
     elif args.probe == "reward-fit":
-        probe_reward_fit(probe, args.steps, args.every)
+        readout = readout_episodes(probe.config, args.readout_episodes) if args.readout_episodes else None
+        probe_reward_fit(probe, args.steps, args.every, readout)
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
     elif args.probe == "state-readout":

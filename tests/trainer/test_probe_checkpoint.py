@@ -43,12 +43,15 @@ def test_the_action_probe_rates_constant_actions_and_the_actor_from_early_and_la
     assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
 
 
-def test_the_reward_fit_probe_trains_a_fresh_world_model_with_the_changes(run_dir):
+def test_the_reward_fit_probe_trains_a_fresh_world_model_with_the_changes(run_dir, capsys):
     probe = probes.Probe(run_dir, {"loss.scales.reward": 10.0})
     assert probe.config.loss.scales["reward"] == 10.0
     initial = [p.detach().clone() for p in probe.agent.world_model.parameters()]
-    curve = probes.probe_reward_fit(probe, steps=4, every=2)
+    curve = probes.probe_reward_fit(probe, steps=4, every=2, readout=probes.readout_episodes(probe.config, episodes=4))
     assert [step for step, _ in curve] == [2, 4]
+    readouts = [line for line in capsys.readouterr().out.splitlines() if "state read-out" in line]
+    assert [line.split(":")[0] for line in readouts] == ["step 0", "step 2", "step 4"]  # untrained, then as it trains
+    assert all("distance to target" in line for line in readouts)
     assert all(-1.0 <= correlation <= 1.0 for _, correlation in curve)
     assert any(not torch.equal(a, b) for a, b in zip(initial, probe.agent.world_model.parameters()))
 
@@ -189,7 +192,12 @@ def test_the_ridge_readout_scores_a_linear_target_near_one_and_noise_near_zero()
 
 def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir):
     before = (run_dir / "checkpoint" / "state.pt").read_bytes()
-    scores = probes.state_readout(probes.Probe(run_dir, {}), episodes=4)
+    probe = probes.Probe(run_dir, {})
+    probe.load_agent()
+    episodes = probes.readout_episodes(probe.config, episodes=4)
+    assert episodes.frames.shape[:2] == episodes.actions.shape[:2] == episodes.states.shape[:2]
+    assert episodes.frames.shape[0] == 4 and not episodes.actions[:, 0].any()  # no action before the first frame
+    scores = probes.state_readout(probe.agent, episodes)
     assert list(scores) == ["latent", "embedding"]
     for by_variable in scores.values():
         assert list(by_variable) == ["x", "y", "distance to target"]
