@@ -430,15 +430,33 @@ def true_state(env: Any) -> tuple[list[str], np.ndarray]:
     return names, np.concatenate(list(observation.values()))
 
 
-def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], ridge: float) -> dict[str, float]:
-    """Held-out R^2 per target column of a ridge regression (penalty ``ridge``, with a bias) fitted on
-    the first 3/4 of the rows and scored on the rest (1 is a perfect read-out, 0 no better than the mean)."""
-    features = np.c_[features, np.ones(len(features))]
-    fit = np.arange(len(features)) < int(0.75 * len(features))
-    weights = np.linalg.solve(features[fit].T @ features[fit] + ridge * np.eye(features.shape[1]), features[fit].T @ targets[fit])
-    residual = ((features[~fit] @ weights - targets[~fit]) ** 2).sum(0)
-    spread = ((targets[~fit] - targets[~fit].mean(0)) ** 2).sum(0)
-    return {name: float(1.0 - error / total) if total > 0 else float("nan") for name, error, total in zip(names, residual, spread)}
+RIDGE_PENALTIES = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5)
+
+
+def ridge_scores(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray, penalty: float) -> np.ndarray:
+    """R^2 on the test rows, per target column, of a ridge regression with an unpenalised intercept
+    fitted on the train rows, the features standardised with the train rows' statistics."""
+    mean, scale = train_x.mean(0), train_x.std(0) + 1e-8
+    train_z, test_z, target_mean = (train_x - mean) / scale, (test_x - mean) / scale, train_y.mean(0)
+    weights = np.linalg.solve(train_z.T @ train_z + penalty * np.eye(train_z.shape[1]), train_z.T @ (train_y - target_mean))
+    residual = ((test_z @ weights + target_mean - test_y) ** 2).sum(0)
+    spread = ((test_y - test_y.mean(0)) ** 2).sum(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(spread > 0, 1.0 - residual / spread, np.nan)
+
+
+def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], penalties: tuple[float, ...] = RIDGE_PENALTIES) -> dict[str, float]:
+    """Held-out R^2 per target column (1 is a perfect read-out, 0 no better than the mean) of a ridge
+    regression fitted on the first 3/4 of the rows and scored on the rest. Each column's penalty is
+    the one of ``penalties`` that scores best when the first 3/4 of the fitted rows fit and the rest
+    of them validate: a fixed penalty overfits wide features (a 1,024-wide embedding on a few
+    thousand frames) and scores them below zero on frames with other backgrounds."""
+    fit = int(0.75 * len(features))
+    inner = int(0.75 * fit)
+    validation = np.array([ridge_scores(features[:inner], targets[:inner], features[inner:fit], targets[inner:fit], penalty) for penalty in penalties])
+    chosen = np.nan_to_num(validation, nan=-np.inf).argmax(0)
+    held_out = np.array([ridge_scores(features[:fit], targets[:fit], features[fit:], targets[fit:], penalty) for penalty in penalties])
+    return {name: float(held_out[choice, column]) for column, (name, choice) in enumerate(zip(names, chosen))}
 
 
 @dataclass(frozen=True)
@@ -476,7 +494,7 @@ def readout_episodes(config: RunConfig, episodes: int) -> ReadoutEpisodes:
     return ReadoutEpisodes(frames, actions, states, names)
 
 
-def state_readout(agent: Agent, episodes: ReadoutEpisodes, ridge: float = 10.0) -> dict[str, dict[str, float]]:
+def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str, float]]:
     """:func:`ridge_readout` of the episodes' true state from the agent's filtered policy latent
     (``latent``) and from the encoders' embeddings of the frame alone (``embedding``); the first
     three quarters of the episodes fit the read-out, the rest score it.
@@ -497,7 +515,7 @@ def state_readout(agent: Agent, episodes: ReadoutEpisodes, ridge: float = 10.0) 
     targets = episodes.states.reshape(count * length, -1)
     # (T, E, D) -> episode-major rows, so that the fit and the score split between whole episodes
     return {
-        source: ridge_readout(np.stack(rows, 1).reshape(count * length, -1), targets, episodes.names, ridge)
+        source: ridge_readout(np.stack(rows, 1).reshape(count * length, -1), targets, episodes.names)
         for source, rows in features.items()
     }
 

@@ -185,9 +185,22 @@ def test_the_ridge_readout_scores_a_linear_target_near_one_and_noise_near_zero()
     rng = np.random.default_rng(0)
     features = rng.normal(size=(400, 6))
     targets = np.c_[features @ np.arange(1.0, 7.0) + 3.0, rng.normal(size=400)]
-    scores = probes.ridge_readout(features, targets, ["linear", "noise"], ridge=1.0)
+    scores = probes.ridge_readout(features, targets, ["linear", "noise"])
     assert scores["linear"] > 0.999
     assert abs(scores["noise"]) < 0.1
+
+
+def test_the_ridge_readout_chooses_a_penalty_that_does_not_overfit_wide_features():
+    # 300 rows of 250 features, one of which carries a noisy signal: a small fixed penalty fits the
+    # noise columns and scores below zero on the held-out rows; the validated penalty does not
+    rng = np.random.default_rng(1)
+    features = rng.normal(size=(300, 250))
+    targets = np.c_[features[:, 0] + 0.5 * rng.normal(size=300), rng.normal(size=300)]
+    fixed = probes.ridge_scores(features[:225], targets[:225], features[225:], targets[225:], penalty=0.1)
+    assert fixed[0] < 0.0 and fixed[1] < -1.0
+    scores = probes.ridge_readout(features, targets, ["signal", "noise"])
+    assert scores["signal"] > 0.4
+    assert scores["noise"] > -0.1
 
 
 def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir):
