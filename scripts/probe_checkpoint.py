@@ -433,16 +433,20 @@ def true_state(env: Any) -> tuple[list[str], np.ndarray]:
 RIDGE_PENALTIES = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5)
 
 
-def ridge_scores(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray, penalty: float) -> np.ndarray:
-    """R^2 on the test rows, per target column, of a ridge regression with an unpenalised intercept
-    fitted on the train rows, the features standardised with the train rows' statistics."""
+def ridge_scores(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray, penalties: tuple[float, ...]) -> np.ndarray:
+    """R^2 on the test rows, one row per penalty and one column per target, of ridge regressions with
+    an unpenalised intercept fitted on the train rows, the features standardised with the train
+    rows' statistics (the Gram matrix is formed once for all penalties)."""
     mean, scale = train_x.mean(0), train_x.std(0) + 1e-8
     train_z, test_z, target_mean = (train_x - mean) / scale, (test_x - mean) / scale, train_y.mean(0)
-    weights = np.linalg.solve(train_z.T @ train_z + penalty * np.eye(train_z.shape[1]), train_z.T @ (train_y - target_mean))
-    residual = ((test_z @ weights + target_mean - test_y) ** 2).sum(0)
+    gram, cross, identity = train_z.T @ train_z, train_z.T @ (train_y - target_mean), np.eye(train_z.shape[1])
     spread = ((test_y - test_y.mean(0)) ** 2).sum(0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(spread > 0, 1.0 - residual / spread, np.nan)
+    scores = []
+    for penalty in penalties:
+        residual = ((test_z @ np.linalg.solve(gram + penalty * identity, cross) + target_mean - test_y) ** 2).sum(0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scores.append(np.where(spread > 0, 1.0 - residual / spread, np.nan))
+    return np.array(scores)
 
 
 def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], penalties: tuple[float, ...] = RIDGE_PENALTIES) -> dict[str, float]:
@@ -453,9 +457,9 @@ def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], p
     thousand frames) and scores them below zero on frames with other backgrounds."""
     fit = int(0.75 * len(features))
     inner = int(0.75 * fit)
-    validation = np.array([ridge_scores(features[:inner], targets[:inner], features[inner:fit], targets[inner:fit], penalty) for penalty in penalties])
+    validation = ridge_scores(features[:inner], targets[:inner], features[inner:fit], targets[inner:fit], penalties)
     chosen = np.nan_to_num(validation, nan=-np.inf).argmax(0)
-    held_out = np.array([ridge_scores(features[:fit], targets[:fit], features[fit:], targets[fit:], penalty) for penalty in penalties])
+    held_out = ridge_scores(features[:fit], targets[:fit], features[fit:], targets[fit:], penalties)
     return {name: float(held_out[choice, column]) for column, (name, choice) in enumerate(zip(names, chosen))}
 
 

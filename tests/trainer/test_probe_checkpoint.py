@@ -196,7 +196,7 @@ def test_the_ridge_readout_chooses_a_penalty_that_does_not_overfit_wide_features
     rng = np.random.default_rng(1)
     features = rng.normal(size=(300, 250))
     targets = np.c_[features[:, 0] + 0.5 * rng.normal(size=300), rng.normal(size=300)]
-    fixed = probes.ridge_scores(features[:225], targets[:225], features[225:], targets[225:], penalty=0.1)
+    fixed = probes.ridge_scores(features[:225], targets[:225], features[225:], targets[225:], penalties=(0.1,))[0]
     assert fixed[0] < 0.0 and fixed[1] < -1.0
     scores = probes.ridge_readout(features, targets, ["signal", "noise"])
     assert scores["signal"] > 0.4
