@@ -28,6 +28,10 @@ account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoi
   point's x, y and distance to the target; a DMC task's state observation), on episodes of
   uniformly random actions, scored on held-out steps: does the latent encode the state the policy
   needs, or only what the reward needs, and does the encoder see what the latent lacks?
+- ``frame-fit`` (toy and DMC tasks; reads only the run's config): a fresh encoder of the run's
+  architecture trained by plain regression on the true state of ``state-readout``'s episodes, scored
+  on held-out episodes: how fast could the encoder learn the state from one frame with a direct
+  teacher, the ceiling the world model's losses teach it against?
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ from minco_cli.trainer import losses as L
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.branches import BranchState, Policy
 from minco_cli.trainer.config import RunConfig, config_from_dict, set_dotted
+from minco_cli.trainer.networks import Encoder
 from minco_cli.trainer.replay import SequenceReplay
 from minco_cli.trainer.rssm import Rollout
 from minco_cli.trainer.run import load_run_config
@@ -513,9 +518,10 @@ def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str
     with torch.no_grad():
         for step in range(length):  # all episodes filtered side by side, one frame each
             images = preprocess(torch.as_tensor(episodes.frames[:, step]))
-            latents = model.filter_step(latents, torch.as_tensor(episodes.actions[:, step]), images)
+            embeddings = model.embed_frame(images)
+            latents = model.filter_embedded(latents, torch.as_tensor(episodes.actions[:, step]), embeddings)
             features["latent"].append(model.policy_latent(latents).float().numpy())
-            features["embedding"].append(torch.cat([encoder(images) for encoder in model.encoders.values()], -1).float().numpy())
+            features["embedding"].append(torch.cat(list(embeddings.values()), -1).float().numpy())
     targets = episodes.states.reshape(count * length, -1)
     # (T, E, D) -> episode-major rows, so that the fit and the score split between whole episodes
     return {
@@ -533,6 +539,46 @@ def probe_state_readout(probe: Probe, episodes: int) -> dict[str, dict[str, floa
     for name in scores["latent"]:
         print(f"  {name:<20} {scores['latent'][name]:>8.3f} {scores['embedding'][name]:>10.3f}")
     return scores
+
+
+def frame_fit(config: RunConfig, episodes: ReadoutEpisodes, steps: int, every: int, batch_size: int) -> list[tuple[int, dict[str, float]]]:
+    """The ceiling of what the run's encoder can learn of the state from one frame: a fresh encoder of
+    the run's architecture and a linear head trained by regression (squared error on the
+    standardised true state, Adam at the run's model learning rate) on ``batch_size`` random frames
+    of the first 3/4 of ``episodes`` per step. Every ``every`` steps: the held-out R^2 per state
+    variable on the other episodes' frames (step 0: the untrained encoder and head)."""
+    network = config.network
+    torch.manual_seed(config.seed)
+    encoder = Encoder(network.embedding_size, config.env.image_size, network.cnn_depth)
+    head = torch.nn.Linear(network.embedding_size, len(episodes.names))
+    optimizer = torch.optim.Adam([*encoder.parameters(), *head.parameters()], lr=config.optim.model_lr)
+    fit = int(0.75 * len(episodes.frames))
+    frames = [torch.as_tensor(part.reshape(-1, *part.shape[2:])) for part in (episodes.frames[:fit], episodes.frames[fit:])]
+    states = [part.reshape(-1, part.shape[-1]) for part in (episodes.states[:fit], episodes.states[fit:])]
+    mean, scale = states[0].mean(0), states[0].std(0) + 1e-8
+    targets = torch.as_tensor((states[0] - mean) / scale, dtype=torch.float32)
+    held_out = (states[1] - mean) / scale
+    rng, curve = np.random.default_rng(0), []
+
+    def held_out_scores() -> dict[str, float]:
+        with torch.no_grad():
+            predicted = torch.cat([head(encoder(preprocess(chunk))) for chunk in frames[1].split(500)]).numpy()
+        spread = ((held_out - held_out.mean(0)) ** 2).sum(0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scores = np.where(spread > 0, 1.0 - ((predicted - held_out) ** 2).sum(0) / spread, np.nan)
+        return dict(zip(episodes.names, scores.tolist()))
+
+    for step in range(steps + 1):
+        if step:
+            rows = torch.as_tensor(rng.choice(len(targets), batch_size))
+            loss = ((head(encoder(preprocess(frames[0][rows]))) - targets[rows]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        if step % every == 0:
+            curve.append((step, held_out_scores()))
+            print(f"step {step}: held-out R^2 from one frame, " + ", ".join(f"{name} {score:.2f}" for name, score in curve[-1][1].items()), flush=True)
+    return curve
 
 
 def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[float]:
@@ -564,22 +610,27 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect", "state-readout"])
+    parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect", "state-readout", "frame-fit"])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
-    parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor: gradient steps")
-    parser.add_argument("--every", type=int, default=50, help="reward-fit, actor: print every this many steps")
-    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout: random-action episodes")
+    parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor, frame-fit: gradient steps")
+    parser.add_argument("--every", type=int, default=50, help="reward-fit, actor, frame-fit: print every this many steps")
+    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout, frame-fit: random-action episodes")
     parser.add_argument("--readout-episodes", type=int, default=0, help="reward-fit: also print the state read-out on this many random-action episodes (0: none)")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
     parser.add_argument("--sequences", type=int, default=96, help="actions: sequences per group; reward-action, open-loop: sequences; action-effect: start states")
+    parser.add_argument("--frames", type=int, default=512, help="frame-fit: frames per gradient step (default: the check's 16 x 32)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.probe == "action-effect":
         probe_action_effect(changed_run_config(args.run_dir, parse_assignments(args.assignments)), args.sequences, args.episodes)
+        return 0
+    if args.probe == "frame-fit":
+        config = changed_run_config(args.run_dir, parse_assignments(args.assignments))
+        frame_fit(config, readout_episodes(config, args.episodes), args.steps, args.every, args.frames)
         return 0
     probe = Probe(args.run_dir, parse_assignments(args.assignments))
     if args.probe == "actions":

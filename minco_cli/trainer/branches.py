@@ -19,7 +19,8 @@ What the agent uses, all on :class:`minco_cli.trainer.world_model.WorldModel` (i
 into the RSSMs or encoders itself):
 
 - ``initial_latents(batch_size, device)`` and ``filter_step(previous, action, images)``: the
-  per-branch :class:`BranchState` of one filtering step while acting;
+  per-branch :class:`BranchState` of one filtering step while acting (``filter_step`` is
+  ``filter_embedded`` of ``embed_frame(images)``; a model that filters its own way overrides those two);
 - ``policy_latent(states)``: the actor's input, the policy branches' latents only;
 - ``imagination_start(output)`` and ``imagine(start, policy, steps)``: the detached start states
   of the branches imagination rolls forward (reward and policy branches, action-free ones rolled

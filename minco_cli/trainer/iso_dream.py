@@ -308,15 +308,24 @@ class IsoDreamWorldModel(WorldModel):
             )
         return latents
 
-    def filter_step(self, previous: Mapping[str, BranchState], action: torch.Tensor, images: torch.Tensor) -> dict[str, BranchState]:
+    def embed_frame(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The shared embeddings; with a policy window, also the noncontrollable encoder's (the next step's ``carry``)."""
+        embeddings = super().embed_frame(images)
+        if self.settings.policy_window:
+            embeddings[NONCONTROLLABLE] = self.noncontrollable_encoder(images)
+        return embeddings
+
+    def filter_embedded(
+        self, previous: Mapping[str, BranchState], action: torch.Tensor, embeddings: Mapping[str, torch.Tensor]
+    ) -> dict[str, BranchState]:
         """The shared filtering step; with a policy window, also the noncontrollable branch, driven by
         the previous frame's embedding (the ``carry``), as in its teacher-forced training steps."""
-        states = super().filter_step(previous, action, images)
+        states = super().filter_embedded(previous, action, embeddings)
         if self.settings.policy_window:
             before = previous[NONCONTROLLABLE]
             assert before.carry is not None  # initial_latents and every filtering step set it
             belief, prior = self.noncontrollable.transition(before.belief, before.carry)
-            states[NONCONTROLLABLE] = BranchState(belief, prior.sample(), carry=self.noncontrollable_encoder(images))
+            states[NONCONTROLLABLE] = BranchState(belief, prior.sample(), carry=embeddings[NONCONTROLLABLE])
         return states
 
     def noncontrollable_windows(self, start: BranchState, windows: int) -> torch.Tensor:

@@ -198,12 +198,23 @@ class WorldModel(nn.Module):
         """Zero belief and state of every branch, the start of every episode."""
         return {name: BranchState(*rssm.initial(batch_size, device)) for name, rssm in self.rssms.items()}
 
+    def embed_frame(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        """What :meth:`filter_embedded` reads of a frame: each encoder's embedding of ``images``
+        (B, 3, H, W) in [-1, 1], by the name of the branch that owns the encoder."""
+        return {name: encoder(images) for name, encoder in self.encoders.items()}
+
     def filter_step(self, previous: Mapping[str, BranchState], action: torch.Tensor, images: torch.Tensor) -> dict[str, BranchState]:
         """One filtering step while acting: every branch's posterior sample after ``action`` and ``images``.
 
         ``images`` (B, 3, H, W) in [-1, 1] (see :func:`preprocess`); ``action`` (B, A) led to them.
         """
-        embeddings = {name: encoder(images) for name, encoder in self.encoders.items()}
+        return self.filter_embedded(previous, action, self.embed_frame(images))
+
+    def filter_embedded(
+        self, previous: Mapping[str, BranchState], action: torch.Tensor, embeddings: Mapping[str, torch.Tensor]
+    ) -> dict[str, BranchState]:
+        """:meth:`filter_step` from the frame's :meth:`embed_frame`, for a caller that reads the embeddings too
+        (the frame is encoded once)."""
         states = {}
         for name, rssm in self.rssms.items():
             before = previous[name]

@@ -290,6 +290,22 @@ def test_acting_rolls_the_noncontrollable_branch_from_the_filtered_state(iso_con
     )
 
 
+def test_the_rollout_variant_filters_its_noncontrollable_branch_from_the_embeddings_too(iso_config):
+    model = Agent(iso_config("iso-dream-rollout"), 2, torch.device("cpu")).world_model
+    images, action = torch.rand(2, 3, 64, 64) * 2 - 1, torch.rand(2, 2) * 2 - 1
+    previous = model.initial_latents(2, torch.device("cpu"))
+    embeddings = model.embed_frame(images)
+    torch.testing.assert_close(embeddings[NONCONTROLLABLE], model.noncontrollable_encoder(images))
+    torch.manual_seed(0)
+    stepped = model.filter_step(previous, action, images)
+    torch.manual_seed(0)
+    embedded = model.filter_embedded(previous, action, embeddings)
+    assert set(stepped) == set(embedded) and NONCONTROLLABLE in stepped
+    for name in stepped:
+        torch.testing.assert_close(embedded[name].state, stepped[name].state)
+    torch.testing.assert_close(embedded[NONCONTROLLABLE].carry, stepped[NONCONTROLLABLE].carry)
+
+
 def test_the_gradient_cosine_diagnostic_compares_reconstruction_and_kl_on_the_encoder(iso_config, make_batch):
     agent = Agent(iso_config(**{"kl.free_nats": 0.0}), 2, torch.device("cpu"))
     metrics = agent.train_step(make_batch(steps=6), agent_step=0, diagnose=True)

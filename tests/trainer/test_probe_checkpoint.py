@@ -216,3 +216,18 @@ def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir)
         assert list(by_variable) == ["x", "y", "distance to target"]
         assert all(math.isfinite(score) and score <= 1.0 for score in by_variable.values())
     assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
+
+
+def test_the_frame_fit_teaches_a_fresh_encoder_the_toy_position_from_one_frame():
+    from conftest import TINY
+    from minco_cli.trainer.presets import resolve_config
+
+    config = resolve_config("minco", "toy:reach", 0, dict(TINY))
+    episodes = probes.readout_episodes(config, episodes=8)
+    curve = probes.frame_fit(config, episodes, steps=40, every=20, batch_size=64)
+    assert [step for step, _ in curve] == [0, 20, 40]
+    untrained, trained = curve[0][1], curve[-1][1]
+    assert list(trained) == ["x", "y", "distance to target"]
+    # held-out episodes: the head learns the point's position, not the fitted frames by heart
+    assert trained["x"] > 0.5 and trained["distance to target"] > 0.5
+    assert trained["x"] > untrained["x"] + 0.5

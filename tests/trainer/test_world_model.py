@@ -118,3 +118,20 @@ def test_rssm_views_first_filters_only_view_one(tiny_config, make_batch):
         model.rssm.observe = lambda embeddings, *args, _o=original: filtered_widths.append(embeddings.shape[1]) or _o(embeddings, *args)
         model.losses(make_batch(batch=3), agent_step=0)
     assert filtered_widths == [6, 3]  # "both": the two views as one batch; "first": view one alone
+
+
+@pytest.mark.parametrize("method", ["minco", "tia"])
+def test_filtering_from_the_embeddings_is_the_filtering_step(tiny_config, method):
+    model = WorldModel.from_config(tiny_config(method), action_dim=2)
+    images, action = torch.rand(3, 3, 64, 64) * 2 - 1, torch.rand(3, 2) * 2 - 1
+    previous = model.initial_latents(3, torch.device("cpu"))
+    embeddings = model.embed_frame(images)
+    assert set(embeddings) == set(model.encoders)  # tia: the task and the distractor encoder
+    torch.manual_seed(0)
+    stepped = model.filter_step(previous, action, images)
+    torch.manual_seed(0)
+    embedded = model.filter_embedded(previous, action, embeddings)
+    assert set(stepped) == set(embedded) == set(model.branch_names)
+    for name in stepped:
+        torch.testing.assert_close(embedded[name].belief, stepped[name].belief)
+        torch.testing.assert_close(embedded[name].state, stepped[name].state)
