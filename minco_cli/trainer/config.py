@@ -117,6 +117,11 @@ class LossConfig(_Section):
         "world model's (the authors); separate: the probe decoder's gradient and the rest's are each clipped to "
         "optim.grad_clip on their own (no effect when the decoder is the reconstruction model)",
     )
+    reward_overshoot_steps: NonNegativeInt = Field(
+        0, description="0: the reward is predicted from each filtered latent only (the paper); K: also from the "
+        "prior rolled 1..K steps ahead of each filtered latent with the replay's actions, a `reward_overshoot` "
+        "term (needs loss.scales.reward_overshoot); a deviation, not in the paper or the authors' code"
+    )
     scales: dict[str, NonNegativeFloat] = Field(
         default_factory=lambda: {
             "reward": 1.0,
@@ -215,6 +220,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "behavior.actor_gradient": "dynamics",
     "behavior.actor_value_gradient": "through",
     "env.train_time_limit": None,
+    "loss.reward_overshoot_steps": 0,
 }
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
@@ -493,6 +499,8 @@ def active_losses(config: RunConfig) -> list[str]:
         names.append("inverse_dynamics")
     if loss.probe_decoder and loss.representation != "reconstruction":
         names.append("probe")
+    if loss.reward_overshoot_steps:
+        names.append("reward_overshoot")
     names += [f"{term}_{branch}" for branch in config.world.branch_names()[1:] for term in BRANCH_LOSS_TERMS]
     for branch in config.world.branches:
         if branch.reward_dissociation:
@@ -608,6 +616,14 @@ def consistency_problems(config: RunConfig) -> list[str]:
         problems.append("loss.representation=simsiam needs augmentation.views=2 (two random-shift views)")
     if config.loss.inverse_dynamics == "cross" and views != 2:
         problems.append("loss.inverse_dynamics=cross needs augmentation.views=2 (it pairs the two views)")
+    overshoot = config.loss.reward_overshoot_steps
+    if overshoot and overshoot > config.schedule.sequence_length - 2:
+        problems.append(
+            f"loss.reward_overshoot_steps={overshoot} leaves no latent to roll that far: at most "
+            f"schedule.sequence_length - 2 = {config.schedule.sequence_length - 2}"
+        )
+    if overshoot and config.iso_dream.enabled:
+        problems.append("loss.reward_overshoot_steps is for RSSM branches; Iso-Dream's noncontrollable branch is not one")
     missing = [name for name in active_losses(config) if name not in config.loss.scales]
     if missing:
         problems.append(f"loss.scales has no scale for active loss term(s) {missing}")

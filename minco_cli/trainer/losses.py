@@ -34,6 +34,21 @@ def reward_loss(prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tens
     return (unit_gaussian_nll(prediction, target) * mask).mean()
 
 
+def overshoot_masks(mask: torch.Tensor, steps: int) -> list[torch.Tensor]:
+    """Which filtered latents a ``reward_overshoot`` term rolls ahead (not in the paper: PlaNet's
+    overshooting, Hafner et al. 2019 Eq. 7, applied to the reward instead of the KL).
+
+    ``mask`` (T, B) is 1 where transition t (action a_t from frame t) is real; filtered latent i
+    (frame i + 1) rolled k steps ahead takes transitions i + 1 .. i + k and predicts reward i + k.
+    Returns, for k = 1 .. ``steps``, a (T - k, B) mask that is 1 where all k transitions are real.
+    """
+    masks, valid = [], torch.ones_like(mask)
+    for ahead in range(1, steps + 1):
+        valid = valid[:-1] * mask[ahead:]
+        masks.append(valid)
+    return masks
+
+
 def gaussian_kl(posterior: Gaussian, prior: Gaussian) -> torch.Tensor:
     """KL(posterior || prior) of diagonal Gaussians, summed over the state dimension."""
     variance_ratio = (posterior.std / prior.std) ** 2

@@ -369,6 +369,8 @@ class WorldModel(nn.Module):
             "reward": self._reward_loss(first_view, batch.rewards[:-1], transition_mask),
             "kl": weighted_kl,
         }
+        if loss.reward_overshoot_steps:
+            terms["reward_overshoot"] = self._reward_overshoot_loss(first_view, actions, batch.rewards[:-1], transition_mask)
         for name in self.branch_names[1:]:
             terms[f"kl_{name}"] = kl_weight * kl_losses[name]
         terms.update(self._own_reconstruction_and_dissociation(first_view, views[0][1:], batch, fit_reward_adversary))
@@ -393,7 +395,27 @@ class WorldModel(nn.Module):
             terms["inverse_dynamics"] = L.iso_dream_inverse_dynamics_loss(predicted, actions, transition_mask)
         return WorldModelOutput(terms, kl_weight, kl_values[primary], dual_loss, first_view)
 
-    def _reward_loss(self, states: Mapping[str, Rollout], rewards: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def _reward_overshoot_loss(
+        self, first_view: Mapping[str, Rollout], actions: torch.Tensor, rewards: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        """The ``reward_overshoot`` term (``loss.reward_overshoot_steps`` = K, a deviation): the reward
+        term's mean over k = 1 .. K of the rewards predicted after rolling the reward branches' priors
+        k steps ahead of every filtered latent of view 1 with the replay's actions
+        (:func:`losses.overshoot_masks`). Its gradient reaches the transition, so the prior must carry
+        what decides the coming rewards, and the posterior what the prior needs of the frame."""
+        current = {name: BranchState(first_view[name].belief, first_view[name].state) for name in self.world.reward_branches}
+        terms = []
+        for ahead, valid in enumerate(L.overshoot_masks(mask, self.loss_settings.reward_overshoot_steps), start=1):
+            for name, before in current.items():
+                starts = (before.belief.shape[0] - 1, before.belief.shape[1])  # (T - ahead, B)
+                belief, prior = self.rssms[name].transition(
+                    before.belief[:-1].flatten(0, 1), before.state[:-1].flatten(0, 1), self.branch_action(name, actions[ahead:]).flatten(0, 1)
+                )
+                current[name] = BranchState(belief.unflatten(0, starts), prior.sample().unflatten(0, starts))
+            terms.append(self._reward_loss(current, rewards[ahead:], valid))
+        return torch.stack(terms).mean()
+
+    def _reward_loss(self, states: Mapping[str, BranchState | Rollout], rewards: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """The reward term: the Gaussian NLL of the predicted reward, or a two-hot head's cross-entropy."""
         if isinstance(self.reward_head, TwoHotHead):
             return L.two_hot_reward_loss(self.reward_head.logits(self.reward_latent(states)), rewards, mask, self.reward_head.bins)

@@ -146,3 +146,11 @@ def test_lambda_return_limits():
     # lambda = 0: one-step TD target r + gamma v'
     td = L.lambda_returns(rewards, values, bootstrap, 0.5, 0.0)
     assert td[0].item() == pytest.approx(1.0) and td[2].item() == pytest.approx(1 + 0.5 * 10)
+
+
+def test_overshoot_masks_keep_the_rolls_within_an_episode():
+    mask = torch.tensor([[1.0], [1.0], [0.0], [1.0], [1.0]])  # frame 2 ends an episode: a_2 is a dummy
+    one, two = L.overshoot_masks(mask, 2)
+    # latent i rolled k steps takes transitions i+1 .. i+k
+    assert one[:, 0].tolist() == [1.0, 0.0, 1.0, 1.0]
+    assert two[:, 0].tolist() == [0.0, 0.0, 1.0]

@@ -135,3 +135,36 @@ def test_filtering_from_the_embeddings_is_the_filtering_step(tiny_config, method
     for name in stepped:
         torch.testing.assert_close(embedded[name].belief, stepped[name].belief)
         torch.testing.assert_close(embedded[name].state, stepped[name].state)
+
+
+def test_the_reward_overshoot_term_rolls_each_latent_ahead_with_the_next_actions_to_the_next_rewards(tiny_config, make_batch):
+    config = tiny_config("minco", **{"loss.reward_overshoot_steps": 2, "loss.scales": {**tiny_config().loss.scales, "reward_overshoot": 1.0}})
+    model = WorldModel.from_config(config, action_dim=2)
+    batch = make_batch(steps=6)
+    output = model.losses(batch, agent_step=0)
+    assert set(output.losses) == set(config.active_losses()) and "reward_overshoot" in output.losses
+    transition = model.rssm.embed_state_action.weight
+    (gradient,) = torch.autograd.grad(output.losses["reward_overshoot"], [transition], retain_graph=True)
+    assert gradient.any()  # the term trains the prior's transition
+    # alignment: latent i (frame i + 1, after a_i) rolls with a_i+1 .. and predicts rewards i+1 ..;
+    # a_0 and reward 0 are never used, and an episode end (frame 2 last) cuts the rolls across it
+    actions = batch.actions[:-1].clone().requires_grad_(True)
+    rewards = batch.rewards[:-1].clone().requires_grad_(True)
+    mask = torch.ones_like(rewards)
+    mask[2] = 0.0
+    term = model._reward_overshoot_loss(output.rollouts, actions, rewards, mask)
+    action_gradient, reward_gradient = torch.autograd.grad(term, [actions, rewards])
+    assert not action_gradient[0].any() and all(action_gradient[step].any() for step in (1, 3, 4))
+    assert not reward_gradient[0].any() and not reward_gradient[2].any()
+    assert all(reward_gradient[step].any() for step in (1, 3, 4))
+
+
+def test_the_reward_overshoot_needs_its_scale_and_room_in_the_sequence(tiny_config):
+    from minco_cli.trainer.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"no scale for active loss term\(s\) \['reward_overshoot'\]"):
+        tiny_config("minco", **{"loss.reward_overshoot_steps": 2})
+    scales = {**tiny_config().loss.scales, "reward_overshoot": 1.0}
+    with pytest.raises(ConfigError, match=r"loss.reward_overshoot_steps=5 .* schedule.sequence_length - 2 = 4"):
+        tiny_config("minco", **{"loss.reward_overshoot_steps": 5, "loss.scales": scales})
+    assert tiny_config("minco", **{"loss.reward_overshoot_steps": 4, "loss.scales": scales}).loss.reward_overshoot_steps == 4
