@@ -436,6 +436,14 @@ def true_state(env: Any) -> tuple[list[str], np.ndarray]:
 
 
 RIDGE_PENALTIES = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5)
+FIT_SHARE = 0.75  # the read-outs fit on the first 3/4 of the rows (or episodes) and score on the rest
+
+
+def r_squared(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """R^2 per column (1: perfect, 0: no better than the column's mean; NaN where the target is constant)."""
+    spread = ((target - target.mean(0)) ** 2).sum(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(spread > 0, 1.0 - ((predicted - target) ** 2).sum(0) / spread, np.nan)
 
 
 def ridge_scores(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray, penalties: tuple[float, ...]) -> np.ndarray:
@@ -445,13 +453,9 @@ def ridge_scores(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, t
     mean, scale = train_x.mean(0), train_x.std(0) + 1e-8
     train_z, test_z, target_mean = (train_x - mean) / scale, (test_x - mean) / scale, train_y.mean(0)
     gram, cross, identity = train_z.T @ train_z, train_z.T @ (train_y - target_mean), np.eye(train_z.shape[1])
-    spread = ((test_y - test_y.mean(0)) ** 2).sum(0)
-    scores = []
-    for penalty in penalties:
-        residual = ((test_z @ np.linalg.solve(gram + penalty * identity, cross) + target_mean - test_y) ** 2).sum(0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scores.append(np.where(spread > 0, 1.0 - residual / spread, np.nan))
-    return np.array(scores)
+    return np.array([
+        r_squared(test_z @ np.linalg.solve(gram + penalty * identity, cross) + target_mean, test_y) for penalty in penalties
+    ])
 
 
 def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], penalties: tuple[float, ...] = RIDGE_PENALTIES) -> dict[str, float]:
@@ -460,8 +464,8 @@ def ridge_readout(features: np.ndarray, targets: np.ndarray, names: list[str], p
     the one of ``penalties`` that scores best when the first 3/4 of the fitted rows fit and the rest
     of them validate: a fixed penalty overfits wide features (a 1,024-wide embedding on a few
     thousand frames) and scores them below zero on frames with other backgrounds."""
-    fit = int(0.75 * len(features))
-    inner = int(0.75 * fit)
+    fit = int(FIT_SHARE * len(features))
+    inner = int(FIT_SHARE * fit)
     validation = ridge_scores(features[:inner], targets[:inner], features[inner:fit], targets[inner:fit], penalties)
     chosen = np.nan_to_num(validation, nan=-np.inf).argmax(0)
     held_out = ridge_scores(features[:fit], targets[:fit], features[fit:], targets[fit:], penalties)
@@ -552,26 +556,23 @@ def frame_fit(config: RunConfig, episodes: ReadoutEpisodes, steps: int, every: i
     encoder = Encoder(network.embedding_size, config.env.image_size, network.cnn_depth)
     head = torch.nn.Linear(network.embedding_size, len(episodes.names))
     optimizer = torch.optim.Adam([*encoder.parameters(), *head.parameters()], lr=config.optim.model_lr)
-    fit = int(0.75 * len(episodes.frames))
-    frames = [torch.as_tensor(part.reshape(-1, *part.shape[2:])) for part in (episodes.frames[:fit], episodes.frames[fit:])]
-    states = [part.reshape(-1, part.shape[-1]) for part in (episodes.states[:fit], episodes.states[fit:])]
-    mean, scale = states[0].mean(0), states[0].std(0) + 1e-8
-    targets = torch.as_tensor((states[0] - mean) / scale, dtype=torch.float32)
-    held_out = (states[1] - mean) / scale
+    fit = int(FIT_SHARE * len(episodes.frames))
+    fitted_frames, held_out_frames = (torch.as_tensor(part.reshape(-1, *part.shape[2:])) for part in (episodes.frames[:fit], episodes.frames[fit:]))
+    fitted_states, held_out_states = (part.reshape(-1, part.shape[-1]) for part in (episodes.states[:fit], episodes.states[fit:]))
+    mean, scale = fitted_states.mean(0), fitted_states.std(0) + 1e-8
+    targets = torch.as_tensor((fitted_states - mean) / scale, dtype=torch.float32)
+    held_out_targets = (held_out_states - mean) / scale
     rng, curve = np.random.default_rng(0), []
 
     def held_out_scores() -> dict[str, float]:
         with torch.no_grad():
-            predicted = torch.cat([head(encoder(preprocess(chunk))) for chunk in frames[1].split(500)]).numpy()
-        spread = ((held_out - held_out.mean(0)) ** 2).sum(0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scores = np.where(spread > 0, 1.0 - ((predicted - held_out) ** 2).sum(0) / spread, np.nan)
-        return dict(zip(episodes.names, scores.tolist()))
+            predicted = torch.cat([head(encoder(preprocess(chunk))) for chunk in held_out_frames.split(500)]).numpy()
+        return dict(zip(episodes.names, r_squared(predicted, held_out_targets).tolist()))
 
     for step in range(steps + 1):
         if step:
             rows = torch.as_tensor(rng.choice(len(targets), batch_size))
-            loss = ((head(encoder(preprocess(frames[0][rows]))) - targets[rows]) ** 2).mean()
+            loss = ((head(encoder(preprocess(fitted_frames[rows]))) - targets[rows]) ** 2).mean()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
