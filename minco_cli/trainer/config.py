@@ -226,6 +226,9 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
 # changing one never trains a finished run again, and a run resumes under a new value.
 UNHASHED_SETTINGS = ("replay.keep",)
+# Settings that decide how fast a run goes, not what it learns: a run resumes under a new value (a
+# run started on 2 threads may go on with 8), and ``config.json`` then records the new one.
+EXECUTION_SETTINGS = ("threads",)
 
 
 class DiagnosticsConfig(_Section):

@@ -29,7 +29,7 @@ from minco_cli.atomic import atomic_write, atomic_write_json, remove_stale_tempo
 from minco_cli.envs import make_env
 
 from .agent import Agent, PolicyState
-from .config import UNHASHED_SETTINGS, ConfigError, RunConfig, config_from_dict, total_frames
+from .config import EXECUTION_SETTINGS, UNHASHED_SETTINGS, ConfigError, RunConfig, config_from_dict, total_frames
 from .errors import TrainingError
 from .replay import SequenceReplay
 from .retention import release_after_session
@@ -355,7 +355,7 @@ def _write_or_check_config(config: RunConfig, path: Path) -> None:
         existing = json.loads(path.read_text())
         if existing == config.to_dict():
             return
-        changed = sorted(key for key in _changed_keys(existing, config.to_dict()) if key not in UNHASHED_SETTINGS)
+        changed = sorted(key for key in _changed_keys(existing, config.to_dict()) if key not in UNHASHED_SETTINGS + EXECUTION_SETTINGS)
         if changed:
             raise ConfigError(
                 f"{path.parent} already holds a run with a different config (differs in: {', '.join(changed)}); "

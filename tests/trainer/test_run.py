@@ -74,6 +74,16 @@ def test_a_directory_of_another_config_is_refused(tiny_config, tmp_path):
         train(tiny_config("repo", **{"kl.target_kl": 1.0}), tmp_path)
 
 
+def test_a_run_resumes_under_another_thread_count_and_records_it(tiny_config, tmp_path):
+    threads_before = torch.get_num_threads()  # train() sets torch's process-wide thread count
+    try:
+        train(tiny_config("repo", threads=2), tmp_path, stop_at_env_step=40)
+        assert train(tiny_config("repo", threads=1), tmp_path)["status"] == "done"
+    finally:
+        torch.set_num_threads(threads_before)
+    assert json.loads((tmp_path / "config.json").read_text())["threads"] == 1
+
+
 def test_a_warmup_step_trains_model_and_value_but_not_the_actor(tiny_config, make_batch):
     config = tiny_config("minco")
     agent = Agent(config, 2, torch.device("cpu"))
