@@ -1,5 +1,5 @@
-"""Probes of a checkpointed run, for finding out why an agent does not learn (how the README's
-account of the DMC check's failures was measured). Each reads ``RUN_DIR/checkpoint/state.pt``
+"""Probes of a checkpointed run, for finding out why an agent does not learn (how the account of
+the DMC check's failures in ``docs/learning-check-dmc.md`` was measured). Each reads ``RUN_DIR/checkpoint/state.pt``
 (its replay must be in it: ``replay.storage: memory``) and changes nothing on disk.
 
 - ``actions``: the world model's imagined lambda-returns from replay states early in an episode
