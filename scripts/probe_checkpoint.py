@@ -27,7 +27,8 @@ the DMC check's failures in ``docs/learning-check-dmc.md`` was measured). Each r
   and one from the encoder's embedding of the frame alone, to the simulator's true state (the toy
   point's x, y and distance to the target; a DMC task's state observation), on episodes of
   uniformly random actions, scored on held-out steps: does the latent encode the state the policy
-  needs, or only what the reward needs, and does the encoder see what the latent lacks?
+  needs, or only what the reward needs, and does the encoder see what the latent lacks? With
+  ``--magnitudes`` it also reads each variable's magnitude: has the latent kept a value's size and dropped its sign?
 - ``frame-fit`` (toy and DMC tasks; reads only the run's config): a fresh encoder of the run's
   architecture trained by plain regression on the true state of ``state-readout``'s episodes, scored
   on held-out episodes: how fast could the encoder learn the state from one frame with a direct
@@ -39,7 +40,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -483,6 +484,12 @@ class ReadoutEpisodes:
     states: np.ndarray
     names: list[str]
 
+    def with_magnitudes(self) -> ReadoutEpisodes:
+        """The same episodes with each state variable's magnitude ``|name|`` as a further variable: a
+        latent that reads ``|v|`` and not ``v`` holds how far from zero v is, not its sign."""
+        magnitudes = np.abs(self.states)
+        return replace(self, states=np.concatenate([self.states, magnitudes], -1), names=[*self.names, *(f"|{name}|" for name in self.names)])
+
 
 def readout_episodes(config: RunConfig, episodes: int) -> ReadoutEpisodes:
     """``episodes`` evaluation episodes of the run's task (seeds 100, 101, ...) with uniformly random actions."""
@@ -534,10 +541,12 @@ def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str
     }
 
 
-def probe_state_readout(probe: Probe, episodes: int) -> dict[str, dict[str, float]]:
-    """:func:`state_readout` of the checkpoint's agent on ``episodes`` random-action episodes, printed as a table."""
+def probe_state_readout(probe: Probe, episodes: int, magnitudes: bool = False) -> dict[str, dict[str, float]]:
+    """:func:`state_readout` of the checkpoint's agent on ``episodes`` random-action episodes, printed
+    as a table; ``magnitudes`` reads each variable's magnitude too (:meth:`ReadoutEpisodes.with_magnitudes`)."""
     probe.load_agent()
-    scores = state_readout(probe.agent, readout_episodes(probe.config, episodes))
+    recorded = readout_episodes(probe.config, episodes)
+    scores = state_readout(probe.agent, recorded.with_magnitudes() if magnitudes else recorded)
     print(f"held-out R^2 of a ridge read-out of the true state ({episodes} random-action episodes):")
     print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}")
     for name in scores["latent"]:
@@ -617,6 +626,7 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor, frame-fit: gradient steps")
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor, frame-fit: print every this many steps")
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout, frame-fit: random-action episodes")
+    parser.add_argument("--magnitudes", action="store_true", help="state-readout: also read each variable's magnitude |v| (a latent with |v| and not v has dropped v's sign)")
     parser.add_argument("--readout-episodes", type=int, default=0, help="reward-fit: also print the state read-out on this many random-action episodes (0: none)")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
@@ -644,7 +654,7 @@ def main() -> int:
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
     elif args.probe == "state-readout":
-        probe_state_readout(probe, args.episodes)
+        probe_state_readout(probe, args.episodes, args.magnitudes)
     else:
         probe_actor(probe, args.steps, args.every, args.episodes)
     return 0

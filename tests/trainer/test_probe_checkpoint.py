@@ -218,6 +218,14 @@ def test_the_state_readout_scores_each_state_variable_on_held_out_steps(run_dir)
     assert (run_dir / "checkpoint" / "state.pt").read_bytes() == before
 
 
+def test_readout_magnitudes_are_a_second_set_of_variables():
+    episodes = probes.ReadoutEpisodes(np.zeros((2, 3, 4, 4, 3), np.uint8), np.zeros((2, 3, 1)), np.array([[[-1.0, 2.0]] * 3] * 2), ["x", "v"])
+    with_magnitudes = episodes.with_magnitudes()
+    assert with_magnitudes.names == ["x", "v", "|x|", "|v|"]
+    assert with_magnitudes.states[0, 0].tolist() == [-1.0, 2.0, 1.0, 2.0]
+    assert with_magnitudes.frames is episodes.frames and episodes.names == ["x", "v"]
+
+
 def test_the_frame_fit_teaches_a_fresh_encoder_the_toy_position_from_one_frame():
     from conftest import TINY
     from minco_cli.trainer.presets import resolve_config
