@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import signal
 import subprocess
 import sys
 import textwrap
@@ -37,6 +38,9 @@ def run_in_process(recipe: Path, results: Path, job: str, **options: object) -> 
 
 
 def start_cli(*args: str) -> subprocess.Popen[str]:
-    """The runner's commands in a separate process (``python tests/runner/cli_app.py ...``)."""
+    """The runner's commands in a separate process (``python tests/runner/cli_app.py ...``), with
+    SIGINT at its default: a shell without job control starts background commands (``make test &``)
+    with SIGINT ignored, which the process would inherit, and the Ctrl-C tests would then fail."""
     return subprocess.Popen([sys.executable, str(CLI_APP), *args], cwd=REPO_ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

@@ -118,8 +118,7 @@ def test_ctrl_c_stops_cleanly_and_a_later_run_resumes(write_recipe, tmp_path: Pa
     runner = start_cli("run", str(recipe), "--results", str(results), "--job", "tests.runner.jobs_standin:slow_job")
     _wait_for(lambda: len(list(results.glob("r/*/*/*/progress.json"))) == 2)
     runner.send_signal(signal.SIGINT)
-    # longer than the runner's own 60 s grace for its jobs (then it kills them), so a slow machine does not race it
-    output = runner.communicate(timeout=150)[0]
+    output = runner.communicate(timeout=60)[0]
     assert runner.returncode == ExitCode.INTERRUPTED, output
     assert "run the same command again to resume" in output
     rows = status_rows(results)
