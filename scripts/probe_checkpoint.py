@@ -10,7 +10,10 @@ the DMC check's failures in ``docs/learning-check-dmc.md`` was measured). Each r
   of predicted and true rewards (and on it the slope and curvature of ``reward-action`` and the
   summed errors of ``open-loop``): how fast does the latent learn the reward? With
   ``--readout-episodes N`` it also prints ``state-readout``'s scores of the fresh model as it trains
-  (from step 0, the untrained weights): how fast does the latent learn the state?
+  (from step 0, the untrained weights): how fast does the latent learn the state? With
+  ``--from-checkpoint`` the world model starts from the checkpoint's instead (parts the ``--set``
+  changes add start fresh) and trains at the checkpoint's agent step: what does a change do to a
+  model that has trained?
 - ``reward-action``: the model's predicted reward one imagined step after a constant action, from
   replay states, against a least-squares fit of the stored rewards on the action (with the previous
   reward standing in for the state): does the reward head know what an action costs?
@@ -115,10 +118,22 @@ class Probe:
         rows = np.arange(len(self.episode_ids))
         self.position = rows - starts[np.searchsorted(starts, rows, "right") - 1]  # each row's step in its episode
 
-    def load_world_model(self) -> None:
+    def load_world_model(self, allow_new_parts: bool = False) -> None:
+        """The checkpoint's world model; with ``allow_new_parts`` parts the changed config adds keep their fresh weights."""
         prefix = "world_model."
         state = {key[len(prefix) :]: value for key, value in self.checkpoint["agent"].items() if key.startswith(prefix)}
-        self.agent.world_model.load_state_dict(state)
+        if not allow_new_parts:
+            self.agent.world_model.load_state_dict(state)
+            return
+        result = self.agent.world_model.load_state_dict(state, strict=False)
+        if result.unexpected_keys:
+            raise SystemExit(f"the changed config drops parts of the checkpoint's world model: {result.unexpected_keys}")
+        if result.missing_keys:
+            print(f"fresh parts (not in the checkpoint): {sorted({key.split('.')[0] for key in result.missing_keys})}")
+
+    @property
+    def agent_step(self) -> int:
+        return int(self.checkpoint["loop"]["agent_step"])
 
     def load_agent(self) -> None:
         self.agent.load_state_dict(self.checkpoint["agent"])
@@ -245,10 +260,13 @@ def print_readout(step: int, scores: dict[str, dict[str, float]]) -> None:
         f"{name} {scores['latent'][name]:.2f} / {scores['embedding'][name]:.2f}" for name in scores["latent"]), flush=True)
 
 
-def probe_reward_fit(probe: Probe, steps: int, every: int, readout: ReadoutEpisodes | None = None) -> list[tuple[int, float]]:
-    """Train a fresh world model on the replay (the last episode held out) and print, every ``every``
-    steps, how well it predicts the held-out rewards; with ``readout`` episodes also the
-    :func:`state_readout` of the fresh model (at step 0 too: what untrained weights hold)."""
+def probe_reward_fit(
+    probe: Probe, steps: int, every: int, readout: ReadoutEpisodes | None = None, agent_step: int = 0
+) -> list[tuple[int, float]]:
+    """Train the probe's world model (fresh, unless loaded) on the replay (the last episode held out)
+    at ``agent_step`` (the KL weight's step) and print, every ``every`` steps, how well it predicts
+    the held-out rewards; with ``readout`` episodes also the :func:`state_readout` of the model (at
+    step 0 too: what the weights hold before this training)."""
     length, batch_size = probe.config.schedule.sequence_length, probe.config.schedule.batch_size
     ids = probe.episode_ids
     train_starts = probe.sequence_starts(length, ids != ids.max())
@@ -257,7 +275,7 @@ def probe_reward_fit(probe: Probe, steps: int, every: int, readout: ReadoutEpiso
     if readout is not None:
         print_readout(0, state_readout(probe.agent, readout))
     for step in range(1, steps + 1):
-        probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), 0, train_actor=False)
+        metrics = probe.agent.train_step(probe.batch(rng.choice(train_starts, batch_size), length), agent_step, train_actor=False)
         if step % every == 0:
             rollouts = filtered(probe, held_out_batch)  # once for both figures
             curve.append((step, held_out_correlation(probe, held_out_batch, rollouts)))
@@ -265,7 +283,8 @@ def probe_reward_fit(probe: Probe, steps: int, every: int, readout: ReadoutEpiso
             imagined = open_loop(probe, held_out_batch, rollouts)
             print(f"step {step}: held-out reward correlation {curve[-1][1]:.3f}, one-step reward's slope "
                   f"{action_fit['slope']:+.3f} and curvature {action_fit['curvature']:+.3f} in the action, open-loop "
-                  f"sum error {imagined.own_sum_error:.2f} (random actions {imagined.random_sum_error:.2f})", flush=True)
+                  f"sum error {imagined.own_sum_error:.2f} (random actions {imagined.random_sum_error:.2f}); this step's terms: "
+                  + ", ".join(f"{name[len('loss/'):]} {value:.3f}" for name, value in metrics.items() if name.startswith("loss/")), flush=True)
             if readout is not None:
                 print_readout(step, state_readout(probe.agent, readout))
     return curve
@@ -627,6 +646,7 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor, frame-fit: print every this many steps")
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout, frame-fit: random-action episodes")
     parser.add_argument("--magnitudes", action="store_true", help="state-readout: also read each variable's magnitude |v| (a latent with |v| and not v has dropped v's sign)")
+    parser.add_argument("--from-checkpoint", action="store_true", help="reward-fit: start from the checkpoint's world model at its agent step, not a fresh one")
     parser.add_argument("--readout-episodes", type=int, default=0, help="reward-fit: also print the state read-out on this many random-action episodes (0: none)")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
     parser.add_argument("--late-from", type=int, default=200, help="actions: late sequences start at this episode step or later")
@@ -650,7 +670,9 @@ def main() -> int:
         probe_reward_action(probe, args.sequences)
     elif args.probe == "reward-fit":
         readout = readout_episodes(probe.config, args.readout_episodes) if args.readout_episodes else None
-        probe_reward_fit(probe, args.steps, args.every, readout)
+        if args.from_checkpoint:
+            probe.load_world_model(allow_new_parts=True)
+        probe_reward_fit(probe, args.steps, args.every, readout, probe.agent_step if args.from_checkpoint else 0)
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
     elif args.probe == "state-readout":

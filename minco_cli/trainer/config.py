@@ -122,6 +122,13 @@ class LossConfig(_Section):
         "prior rolled 1..K steps ahead of each filtered latent with the replay's actions, a `reward_overshoot` "
         "term (needs loss.scales.reward_overshoot); a deviation, not in the paper or the authors' code"
     )
+    embedding_prediction: bool = Field(
+        False, description="false: the latent is taught by the reward and the KL only (the paper); true: also an "
+        "`embedding_prediction` term, a head on view 1's filtered latent predicting the encoder's embedding of the "
+        "last view's frame at that step (negative cosine, stop-gradient on the embedding), which asks the latent for "
+        "what the SimSiam-trained embedding holds (needs loss.scales.embedding_prediction); a deviation, not in the "
+        "paper or the authors' code",
+    )
     scales: dict[str, NonNegativeFloat] = Field(
         default_factory=lambda: {
             "reward": 1.0,
@@ -221,6 +228,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "behavior.actor_value_gradient": "through",
     "env.train_time_limit": None,
     "loss.reward_overshoot_steps": 0,
+    "loss.embedding_prediction": False,
 }
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
@@ -504,6 +512,8 @@ def active_losses(config: RunConfig) -> list[str]:
         names.append("probe")
     if loss.reward_overshoot_steps:
         names.append("reward_overshoot")
+    if loss.embedding_prediction:
+        names.append("embedding_prediction")
     names += [f"{term}_{branch}" for branch in config.world.branch_names()[1:] for term in BRANCH_LOSS_TERMS]
     for branch in config.world.branches:
         if branch.reward_dissociation:
@@ -627,6 +637,8 @@ def consistency_problems(config: RunConfig) -> list[str]:
         )
     if overshoot and config.iso_dream.enabled:
         problems.append("loss.reward_overshoot_steps is for RSSM branches; Iso-Dream's noncontrollable branch is not one")
+    if config.loss.embedding_prediction and config.iso_dream.enabled:
+        problems.append("loss.embedding_prediction is not available with iso_dream.enabled (its world model has its own terms)")
     missing = [name for name in active_losses(config) if name not in config.loss.scales]
     if missing:
         problems.append(f"loss.scales has no scale for active loss term(s) {missing}")

@@ -118,6 +118,14 @@ def negative_cosine(prediction: torch.Tensor, target: torch.Tensor) -> torch.Ten
     return -F.cosine_similarity(prediction, target, dim=-1).mean()
 
 
+def embedding_prediction_loss(prediction: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
+    """Not in the paper (``loss.embedding_prediction``, a deviation): -D(g(s_t), sg(e_t)), with D of
+    Eq. 8 between a head g on the filtered latent s_t and the encoder's embedding e_t of that step's
+    frame, which receives no gradient from this term. In MInCo only the reward and the KL shape the
+    latent; this term asks it for what the embedding holds as well."""
+    return negative_cosine(prediction, embedding.detach())
+
+
 def simsiam_loss(
     prediction_1: torch.Tensor,
     prediction_2: torch.Tensor,

@@ -122,6 +122,10 @@ class WorldModel(nn.Module):
         self.difference_inverse_dynamics = (
             mlp(network.embedding_size, network.inverse_hidden, action_dim, hidden_layers=2) if loss.inverse_dynamics == "difference" else None
         )
+        primary_latent_size = self.rssms[self.branch_names[0]].latent_size
+        self.embedding_predictor = (
+            mlp(primary_latent_size, network.hidden_size, network.embedding_size, hidden_layers=1) if loss.embedding_prediction else None
+        )
         self.log_beta = init_log_beta(kl.init_beta) if kl.schedule == "dual" else None
         # TIA's per-branch parts: a decoder of the branch alone (own_reconstruction), and an adversary
         # reward head the agent fits on the branch's detached latent (reward_dissociation)
@@ -387,6 +391,10 @@ class WorldModel(nn.Module):
                 probed = slice(0, loss.probe_sequences)
                 detached = {name: r.latent[:, probed].detach() for name, r in first_view.items()}
                 terms["probe"] = L.reconstruction_loss(self.decode(detached), views[0][1:, probed])
+        if self.embedding_predictor is not None:
+            # view 1's latent predicts the last view's embedding: with two views, the other shift's
+            predicted = self.embedding_predictor(first_view[primary].latent).float()
+            terms["embedding_prediction"] = L.embedding_prediction_loss(predicted, first_embeddings[-1][1:])
         if self.inverse_dynamics is not None:
             terms["inverse_dynamics"] = self.cross_inverse_dynamics(first_embeddings, actions, transition_mask)
         if self.difference_inverse_dynamics is not None:

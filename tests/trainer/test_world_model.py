@@ -168,3 +168,36 @@ def test_the_reward_overshoot_needs_its_scale_and_room_in_the_sequence(tiny_conf
     with pytest.raises(ConfigError, match=r"loss.reward_overshoot_steps=5 .* schedule.sequence_length - 2 = 4"):
         tiny_config("minco", **{"loss.reward_overshoot_steps": 5, "loss.scales": scales})
     assert tiny_config("minco", **{"loss.reward_overshoot_steps": 4, "loss.scales": scales}).loss.reward_overshoot_steps == 4
+
+
+def test_the_embedding_prediction_term_asks_view_1s_latent_for_view_2s_embedding(tiny_config, make_batch):
+    from minco_cli.trainer import losses as L
+    from minco_cli.trainer.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"no scale for active loss term\(s\) \['embedding_prediction'\]"):
+        tiny_config("minco", **{"loss.embedding_prediction": True})
+    config = tiny_config("minco", **{"loss.embedding_prediction": True, "loss.scales": {**tiny_config().loss.scales, "embedding_prediction": 1.0}})
+    model = WorldModel.from_config(config, action_dim=2)
+    batch = make_batch(steps=5)
+    torch.manual_seed(3)
+    output = model.losses(batch, agent_step=0)
+    assert set(output.losses) == set(config.active_losses()) and "embedding_prediction" in output.losses
+    # the same shifts again: the term is view 1's filtered latent (frames 1..) against view 2's embeddings
+    torch.manual_seed(3)
+    second_view = model.embed(model.views(batch.frames))[model.branch_names[0]][1]
+    predicted = model.embedding_predictor(output.rollouts[model.branch_names[0]].latent)
+    torch.testing.assert_close(output.losses["embedding_prediction"], L.embedding_prediction_loss(predicted, second_view[1:]))
+    posterior = model.rssm.posterior_net[0].weight
+    (gradient,) = torch.autograd.grad(output.losses["embedding_prediction"], [posterior])
+    assert gradient.any()  # the term reaches the latent, not only its head
+
+
+def test_the_embedding_prediction_loss_stops_the_gradient_at_the_embedding():
+    from minco_cli.trainer import losses as L
+
+    prediction = torch.randn(4, 3, 8, requires_grad=True)
+    embedding = torch.randn(4, 3, 8, requires_grad=True)
+    loss = L.embedding_prediction_loss(prediction, embedding)
+    loss.backward()
+    assert embedding.grad is None and prediction.grad is not None and prediction.grad.any()
+    assert L.embedding_prediction_loss(embedding, embedding).item() == pytest.approx(-1.0)
