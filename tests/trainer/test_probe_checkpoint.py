@@ -56,6 +56,25 @@ def test_the_reward_fit_probe_trains_a_fresh_world_model_with_the_changes(run_di
     assert any(not torch.equal(a, b) for a, b in zip(initial, probe.agent.world_model.parameters()))
 
 
+def test_the_reward_fit_probe_can_continue_the_checkpoints_world_model_with_a_new_part(run_dir, capsys):
+    probe = probes.Probe(run_dir, {"loss.embedding_prediction": True, "loss.scales.embedding_prediction": 1.0})
+    saved = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)
+    fresh_head = [p.detach().clone() for p in probe.agent.world_model.embedding_predictor.parameters()]
+    probe.load_world_model(allow_new_parts=True)
+    assert "fresh parts (not in the checkpoint): ['embedding_predictor']" in capsys.readouterr().out
+    for name, value in probe.agent.world_model.state_dict().items():
+        if not name.startswith("embedding_predictor."):
+            assert torch.equal(value, saved["agent"][f"world_model.{name}"]), name
+    assert all(torch.equal(a, b) for a, b in zip(fresh_head, probe.agent.world_model.embedding_predictor.parameters()))
+    assert probe.agent_step == saved["loop"]["agent_step"] > 0
+    probes.probe_reward_fit(probe, steps=2, every=2, agent_step=probe.agent_step)
+    assert "embedding_prediction" in capsys.readouterr().out  # the step's terms are printed
+    # a change that drops a part of the checkpoint's model is refused, not silently half-loaded
+    without_inverse_dynamics = probes.Probe(run_dir, {"loss.inverse_dynamics": "off"})
+    with pytest.raises(SystemExit, match="drops parts of the checkpoint's world model"):
+        without_inverse_dynamics.load_world_model(allow_new_parts=True)
+
+
 def test_the_actor_probe_leaves_the_checkpointed_world_model_frozen(run_dir):
     probe = probes.Probe(run_dir, {})
     saved = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=False)["agent"]
