@@ -13,7 +13,8 @@ the DMC check's failures in ``docs/learning-check-dmc.md`` was measured). Each r
   (from step 0, the untrained weights): how fast does the latent learn the state? With
   ``--from-checkpoint`` the world model starts from the checkpoint's instead (parts the ``--set``
   changes add start fresh) and trains at the checkpoint's agent step: what does a change do to a
-  model that has trained?
+  model that has trained? (Its "held-out" episode is then one the checkpoint has trained on, so the
+  reward correlation is no longer held out; the state read-out's episodes still are.)
 - ``reward-action``: the model's predicted reward one imagined step after a constant action, from
   replay states, against a least-squares fit of the stored rewards on the action (with the previous
   reward standing in for the state): does the reward head know what an action costs?
