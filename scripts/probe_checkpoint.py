@@ -33,6 +33,9 @@ the DMC check's failures in ``docs/learning-check-dmc.md`` was measured). Each r
   uniformly random actions, scored on held-out steps: does the latent encode the state the policy
   needs, or only what the reward needs, and does the encoder see what the latent lacks? With
   ``--magnitudes`` it also reads each variable's magnitude: has the latent kept a value's size and dropped its sign?
+  With ``--components 16,64,256`` it also reads the state from the embedding's top k principal
+  components: does a variable lie in the embedding's high-variance directions, which a loss on the
+  embedding (a cosine, a squared error) weighs most, or in its low-variance ones?
 - ``frame-fit`` (toy and DMC tasks; reads only the run's config): a fresh encoder of the run's
   architecture trained by plain regression on the true state of ``state-readout``'s episodes, scored
   on held-out episodes: how fast could the encoder learn the state from one frame with a direct
@@ -96,6 +99,16 @@ def changed_run_config(run_dir: Path, changes: dict[str, Any]) -> RunConfig:
     return config_from_dict(tree)
 
 
+def refuse_reshaped_parts(module: torch.nn.Module, state: dict[str, torch.Tensor]) -> None:
+    """Exit with the parameters whose shape in ``module`` (built from the changed config) differs
+    from the checkpoint's ``state``: a ``--set`` that resizes a part cannot load the checkpoint."""
+    own = module.state_dict()
+    reshaped = [f"{key} {tuple(state[key].shape)} -> {tuple(own[key].shape)}" for key in state if key in own and own[key].shape != state[key].shape]
+    if reshaped:
+        listed = "; ".join(reshaped[:3]) + (f"; and {len(reshaped) - 3} more" if len(reshaped) > 3 else "")
+        raise SystemExit(f"the changed config resizes parts of the checkpoint's model (checkpoint -> config): {listed}; drop the --set that resizes them")
+
+
 class Probe:
     """A run's config (with changes), a fresh agent of it and the checkpoint's replay."""
 
@@ -123,6 +136,7 @@ class Probe:
         """The checkpoint's world model; with ``allow_new_parts`` parts the changed config adds keep their fresh weights."""
         prefix = "world_model."
         state = {key[len(prefix) :]: value for key, value in self.checkpoint["agent"].items() if key.startswith(prefix)}
+        refuse_reshaped_parts(self.agent.world_model, state)
         if not allow_new_parts:
             self.agent.world_model.load_state_dict(state)
             return
@@ -137,6 +151,7 @@ class Probe:
         return int(self.checkpoint["loop"]["agent_step"])
 
     def load_agent(self) -> None:
+        refuse_reshaped_parts(self.agent, self.checkpoint["agent"])
         self.agent.load_state_dict(self.checkpoint["agent"])
 
     def sequence_starts(self, length: int, keep: np.ndarray) -> np.ndarray:
@@ -534,14 +549,10 @@ def readout_episodes(config: RunConfig, episodes: int) -> ReadoutEpisodes:
     return ReadoutEpisodes(frames, actions, states, names)
 
 
-def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str, float]]:
-    """:func:`ridge_readout` of the episodes' true state from the agent's filtered policy latent
-    (``latent``) and from the encoders' embeddings of the frame alone (``embedding``); the first
-    three quarters of the episodes fit the read-out, the rest score it.
-
-    A frame shows positions, not velocities, so the embedding's velocity scores are low by nature; a
-    position the embedding holds and the latent does not is one the RSSM's posterior drops.
-    """
+def readout_features(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, np.ndarray]:
+    """The agent's filtered policy latent (``latent``) and the encoders' embeddings of the frame alone
+    (``embedding``) at every step of the episodes, one row per step, episode-major (so that a split
+    by rows splits between whole episodes)."""
     model = agent.world_model
     count, length = episodes.frames.shape[:2]
     latents = model.initial_latents(count, torch.device("cpu"))
@@ -553,24 +564,59 @@ def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str
             latents = model.filter_embedded(latents, torch.as_tensor(episodes.actions[:, step]), embeddings)
             features["latent"].append(model.policy_latent(latents).float().numpy())
             features["embedding"].append(torch.cat(list(embeddings.values()), -1).float().numpy())
-    targets = episodes.states.reshape(count * length, -1)
-    # (T, E, D) -> episode-major rows, so that the fit and the score split between whole episodes
+    # (T, E, D) -> (E * T, D)
+    return {source: np.stack(rows, 1).reshape(count * length, -1) for source, rows in features.items()}
+
+
+def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str, float]]:
+    """:func:`ridge_readout` of the episodes' true state from :func:`readout_features`: the agent's
+    filtered policy latent (``latent``) and the encoders' embeddings of the frame alone
+    (``embedding``); the first three quarters of the episodes fit the read-out, the rest score it.
+
+    A frame shows positions, not velocities, so the embedding's velocity scores are low by nature; a
+    position the embedding holds and the latent does not is one the RSSM's posterior drops.
+    """
+    targets = episodes.states.reshape(-1, episodes.states.shape[-1])
+    return {source: ridge_readout(rows, targets, episodes.names) for source, rows in readout_features(agent, episodes).items()}
+
+
+def principal_component_readout(features: np.ndarray, targets: np.ndarray, names: list[str], counts: tuple[int, ...]) -> dict[int, tuple[float, dict[str, float]]]:
+    """For each k of ``counts``: the share of the features' variance in their top k principal
+    components and :func:`ridge_readout`'s scores from those k components alone. The components come
+    from the rows the read-out fits (its first 3/4), so the held-out rows stay held out.
+
+    A variable that only many components read lies in low-variance directions: a loss that weighs
+    the features' directions by their variance (a squared error or cosine on them) hardly asks for it.
+    """
+    fit = int(FIT_SHARE * len(features))
+    mean = features[:fit].mean(0)
+    _, singular, directions = np.linalg.svd(features[:fit] - mean, full_matrices=False)
+    variance_share = np.cumsum(singular**2) / (singular**2).sum()
     return {
-        source: ridge_readout(np.stack(rows, 1).reshape(count * length, -1), targets, episodes.names)
-        for source, rows in features.items()
+        count: (float(variance_share[min(count, len(singular)) - 1]), ridge_readout((features - mean) @ directions[:count].T, targets, names))
+        for count in counts
     }
 
 
-def probe_state_readout(probe: Probe, episodes: int, magnitudes: bool = False) -> dict[str, dict[str, float]]:
+def probe_state_readout(probe: Probe, episodes: int, magnitudes: bool = False, components: tuple[int, ...] = ()) -> dict[str, dict[str, float]]:
     """:func:`state_readout` of the checkpoint's agent on ``episodes`` random-action episodes, printed
-    as a table; ``magnitudes`` reads each variable's magnitude too (:meth:`ReadoutEpisodes.with_magnitudes`)."""
+    as a table; ``magnitudes`` reads each variable's magnitude too (:meth:`ReadoutEpisodes.with_magnitudes`);
+    ``components`` adds :func:`principal_component_readout`'s columns, the embedding's top k
+    principal components for each k."""
     probe.load_agent()
     recorded = readout_episodes(probe.config, episodes)
-    scores = state_readout(probe.agent, recorded.with_magnitudes() if magnitudes else recorded)
+    if magnitudes:
+        recorded = recorded.with_magnitudes()
+    features = readout_features(probe.agent, recorded)
+    targets = recorded.states.reshape(-1, recorded.states.shape[-1])
+    scores = {source: ridge_readout(rows, targets, recorded.names) for source, rows in features.items()}
+    by_components = principal_component_readout(features["embedding"], targets, recorded.names, components)
     print(f"held-out R^2 of a ridge read-out of the true state ({episodes} random-action episodes):")
-    print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}")
+    print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}" + "".join(f" {f'top {count} PCs':>11}" for count in components))
     for name in scores["latent"]:
-        print(f"  {name:<20} {scores['latent'][name]:>8.3f} {scores['embedding'][name]:>10.3f}")
+        print(f"  {name:<20} {scores['latent'][name]:>8.3f} {scores['embedding'][name]:>10.3f}" + "".join(f" {by_components[count][1][name]:>11.3f}" for count in components))
+    if components:
+        print(f"  {'variance share':<20} {'':>8} {1.0:>10.3f}" + "".join(f" {by_components[count][0]:>11.3f}" for count in components))
     return scores
 
 
@@ -638,6 +684,17 @@ def probe_actor(probe: Probe, steps: int, every: int, episodes: int) -> list[flo
     return returns
 
 
+def parse_counts(text: str) -> tuple[int, ...]:
+    """``--components``'s comma-separated positive counts ("" for none)."""
+    try:
+        counts = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise SystemExit(f"--components: expected comma-separated whole numbers such as 16,64,256, got {text!r}") from None
+    if any(count < 1 for count in counts):
+        raise SystemExit(f"--components: each count must be at least 1, got {text!r}")
+    return counts
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("probe", choices=["actions", "reward-action", "reward-fit", "open-loop", "actor", "action-effect", "state-readout", "frame-fit"])
@@ -647,6 +704,7 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor, frame-fit: print every this many steps")
     parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout, frame-fit: random-action episodes")
     parser.add_argument("--magnitudes", action="store_true", help="state-readout: also read each variable's magnitude |v| (a latent with |v| and not v has dropped v's sign)")
+    parser.add_argument("--components", default="", help="state-readout: comma-separated counts k (e.g. 16,64,256): also read the state from the embedding's top k principal components")
     parser.add_argument("--from-checkpoint", action="store_true", help="reward-fit: start from the checkpoint's world model at its agent step, not a fresh one")
     parser.add_argument("--readout-episodes", type=int, default=0, help="reward-fit: also print the state read-out on this many random-action episodes (0: none)")
     parser.add_argument("--early-below", type=int, default=1, help="actions: early sequences start before this episode step")
@@ -677,7 +735,7 @@ def main() -> int:
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
     elif args.probe == "state-readout":
-        probe_state_readout(probe, args.episodes, args.magnitudes)
+        probe_state_readout(probe, args.episodes, args.magnitudes, parse_counts(args.components))
     else:
         probe_actor(probe, args.steps, args.every, args.episodes)
     return 0

@@ -73,6 +73,11 @@ def test_the_reward_fit_probe_can_continue_the_checkpoints_world_model_with_a_ne
     without_inverse_dynamics = probes.Probe(run_dir, {"loss.inverse_dynamics": "off"})
     with pytest.raises(SystemExit, match="drops parts of the checkpoint's world model"):
         without_inverse_dynamics.load_world_model(allow_new_parts=True)
+    # and so is one that resizes a part, with the parameter and both shapes named
+    wider_inverse_dynamics = probes.Probe(run_dir, {"network.inverse_hidden": 24})
+    for load in (lambda: wider_inverse_dynamics.load_world_model(allow_new_parts=True), wider_inverse_dynamics.load_agent):
+        with pytest.raises(SystemExit, match=r"resizes parts of the checkpoint's model.*inverse.* -> \(24,"):
+            load()
 
 
 def test_the_actor_probe_leaves_the_checkpointed_world_model_frozen(run_dir):
@@ -243,6 +248,28 @@ def test_readout_magnitudes_are_a_second_set_of_variables():
     assert with_magnitudes.names == ["x", "v", "|x|", "|v|"]
     assert with_magnitudes.states[0, 0].tolist() == [-1.0, 2.0, 1.0, 2.0]
     assert with_magnitudes.frames is episodes.frames and episodes.names == ["x", "v"]
+
+
+def test_the_principal_component_readout_finds_a_target_only_in_a_low_variance_direction():
+    # 20 features: 4 loud ones (variance 100) and 16 quiet ones (variance 1); the target is the
+    # last quiet feature, so the top 4 components cannot read it and all 20 can
+    rng = np.random.default_rng(2)
+    features = rng.normal(size=(800, 20)) * np.r_[np.full(4, 10.0), np.ones(16)]
+    targets = features[:, -1:] + 0.1 * rng.normal(size=(800, 1))
+    result = probes.principal_component_readout(features, targets, ["quiet"], counts=(4, 20))
+    loud_share, loud_scores = result[4]
+    all_share, all_scores = result[20]
+    assert 0.9 < loud_share < 0.97 and all_share == pytest.approx(1.0)
+    assert abs(loud_scores["quiet"]) < 0.05
+    assert all_scores["quiet"] > 0.95
+
+
+def test_the_components_option_takes_comma_separated_positive_counts():
+    assert probes.parse_counts("16,64, 256") == (16, 64, 256)
+    assert probes.parse_counts("") == ()
+    for bad in ("16,x", "0,4"):
+        with pytest.raises(SystemExit, match="--components"):
+            probes.parse_counts(bad)
 
 
 def test_the_frame_fit_teaches_a_fresh_encoder_the_toy_position_from_one_frame():
