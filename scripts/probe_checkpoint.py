@@ -519,6 +519,11 @@ class ReadoutEpisodes:
     states: np.ndarray
     names: list[str]
 
+    @property
+    def state_rows(self) -> np.ndarray:
+        """The true states as rows (E * T, S), episode-major, as :func:`readout_features`'s rows."""
+        return self.states.reshape(-1, self.states.shape[-1])
+
     def with_magnitudes(self) -> ReadoutEpisodes:
         """The same episodes with each state variable's magnitude ``|name|`` as a further variable: a
         latent that reads ``|v|`` and not ``v`` holds how far from zero v is, not its sign."""
@@ -568,16 +573,17 @@ def readout_features(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, np.nd
     return {source: np.stack(rows, 1).reshape(count * length, -1) for source, rows in features.items()}
 
 
-def state_readout(agent: Agent, episodes: ReadoutEpisodes) -> dict[str, dict[str, float]]:
-    """:func:`ridge_readout` of the episodes' true state from :func:`readout_features`: the agent's
-    filtered policy latent (``latent``) and the encoders' embeddings of the frame alone
-    (``embedding``); the first three quarters of the episodes fit the read-out, the rest score it.
+def state_readout(agent: Agent, episodes: ReadoutEpisodes, features: dict[str, np.ndarray] | None = None) -> dict[str, dict[str, float]]:
+    """:func:`ridge_readout` of the episodes' true state from :func:`readout_features` (or the
+    ``features`` already taken from them): the agent's filtered policy latent (``latent``) and the
+    encoders' embeddings of the frame alone (``embedding``); the first three quarters of the
+    episodes fit the read-out, the rest score it.
 
     A frame shows positions, not velocities, so the embedding's velocity scores are low by nature; a
     position the embedding holds and the latent does not is one the RSSM's posterior drops.
     """
-    targets = episodes.states.reshape(-1, episodes.states.shape[-1])
-    return {source: ridge_readout(rows, targets, episodes.names) for source, rows in readout_features(agent, episodes).items()}
+    features = readout_features(agent, episodes) if features is None else features
+    return {source: ridge_readout(rows, episodes.state_rows, episodes.names) for source, rows in features.items()}
 
 
 def principal_component_readout(features: np.ndarray, targets: np.ndarray, names: list[str], counts: tuple[int, ...]) -> dict[int, tuple[float, dict[str, float]]]:
@@ -608,9 +614,8 @@ def probe_state_readout(probe: Probe, episodes: int, magnitudes: bool = False, c
     if magnitudes:
         recorded = recorded.with_magnitudes()
     features = readout_features(probe.agent, recorded)
-    targets = recorded.states.reshape(-1, recorded.states.shape[-1])
-    scores = {source: ridge_readout(rows, targets, recorded.names) for source, rows in features.items()}
-    by_components = principal_component_readout(features["embedding"], targets, recorded.names, components)
+    scores = state_readout(probe.agent, recorded, features)
+    by_components = principal_component_readout(features["embedding"], recorded.state_rows, recorded.names, components) if components else {}
     print(f"held-out R^2 of a ridge read-out of the true state ({episodes} random-action episodes):")
     print(f"  {'variable':<20} {'latent':>8} {'embedding':>10}" + "".join(f" {f'top {count} PCs':>11}" for count in components))
     for name in scores["latent"]:
@@ -713,6 +718,7 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=512, help="frame-fit: frames per gradient step (default: the check's 16 x 32)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
+    components = parse_counts(args.components)  # refused before any checkpoint is read
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.probe == "action-effect":
@@ -735,7 +741,7 @@ def main() -> int:
     elif args.probe == "open-loop":
         probe_open_loop(probe, args.sequences)
     elif args.probe == "state-readout":
-        probe_state_readout(probe, args.episodes, args.magnitudes, parse_counts(args.components))
+        probe_state_readout(probe, args.episodes, args.magnitudes, components)
     else:
         probe_actor(probe, args.steps, args.every, args.episodes)
     return 0
