@@ -97,6 +97,7 @@ class DistractedDMC(VideoBackdrop):
         """Which pixels of the undistracted frame ``rgb`` (H, W, 3) show the background."""
         if self.protocol == "repo":
             return repo_background_mask(rgb)
+        assert self.env.renderer is not None  # distracted frames are always camera images
         segmentation = self.env.renderer.render_segmentation()
         object_ids, object_types = segmentation[..., 0], segmentation[..., 1]
         is_floor = (object_types == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(object_ids, self._floor_geom_ids)

@@ -28,6 +28,9 @@ Options (``EnvSettings.options``):
 - ``dm_control_render`` (default false): dm-control's own ``physics.render`` path (a new camera
   and scene per frame); slower, same pixels as the default; for comparisons (``minco bench envs``).
 - ``camera_id`` (default 0).
+- ``state_frames`` (default false; a diagnostic, not the paper): the frame carries the task's state
+  observation (:mod:`minco_cli.envs.state_frames`) instead of the camera image, nothing is
+  rendered, and the run needs ``network.encoder: state_code`` to read it.
 
 Confirmed against the authors' code: camera 0 at 64x64, action repeat 2, 1000-step episodes,
 linear action normalisation. Found different from a clean dm-control setup: their physics was
@@ -50,6 +53,7 @@ from dm_control.utils import rewards  # noqa: E402
 
 from .base import EnvSettings, Mode  # noqa: E402
 from .options import EnvOptionError, OptionSpec, resolve_options  # noqa: E402
+from .state_frames import encode_state  # noqa: E402
 
 TASKS = (
     "cartpole-swingup",
@@ -70,6 +74,7 @@ OPTION_SPECS: dict[str, OptionSpec] = {
     "fast_render": OptionSpec(bool, False, None, "no MSAA, small shadow map and buffer"),
     "dm_control_render": OptionSpec(bool, False, None, "dm-control's physics.render, new camera per frame"),
     "camera_id": OptionSpec(int, 0, None, "MuJoCo camera rendered"),
+    "state_frames": OptionSpec(bool, False, None, "diagnostic: frames carry the state vector (network.encoder=state_code)"),
 }
 
 # dm-control hopper constants (dm_control/suite/hopper.py).
@@ -101,6 +106,7 @@ class DMCEnv:
         hopper_dense_reward: bool = False,
         render_path: RenderPath = "faithful",
         camera_id: int = 0,
+        state_frames: bool = False,
     ) -> None:
         domain, name = split_task(task)
         self.domain = domain
@@ -116,7 +122,8 @@ class DMCEnv:
         self._action_high = spec.maximum.astype(np.float64)
         self.action_dim = int(spec.shape[0])
         self.observation_shape = (3, image_size, image_size)
-        self.renderer = MujocoRenderer(self.physics, image_size, camera_id, render_path)
+        self.image_size = image_size
+        self.renderer: MujocoRenderer | None = None if state_frames else MujocoRenderer(self.physics, image_size, camera_id, render_path)
 
     @property
     def physics(self) -> Any:
@@ -148,7 +155,10 @@ class DMCEnv:
         return self.render_rgb().transpose(2, 0, 1).copy()
 
     def render_rgb(self) -> np.ndarray:
-        """The frame as uint8 (H, W, 3)."""
+        """The frame as uint8 (H, W, 3): the camera's, or with ``state_frames`` the state's code."""
+        if self.renderer is None:
+            state = np.concatenate(list(self.state_observation().values()))
+            return encode_state(state, self.image_size).transpose(1, 2, 0)
         return self.renderer.render()
 
     def close(self) -> None:
@@ -220,4 +230,5 @@ def make(task: str, settings: EnvSettings, seed: int, mode: Mode) -> DMCEnv:
         hopper_dense_reward=options["hopper_dense_reward"],
         render_path=render_path_option("dmc", options),
         camera_id=options["camera_id"],
+        state_frames=options["state_frames"],
     )

@@ -51,6 +51,12 @@ class NetworkConfig(_Section):
     min_std: PositiveFloat = Field(0.1, description="std floor of prior and posterior")
     predictor_hidden: PositiveInt = Field(256, description="SimSiam predictor hidden width (authors: 256)")
     inverse_hidden: PositiveInt = Field(512, description="inverse dynamics MLP width")
+    encoder: Literal["conv", "state_code"] = Field(
+        "conv",
+        description="conv: the paper's convolutional encoder; state_code (a diagnostic, not the paper): "
+        "read the state vector from frames of the dmc option state_frames and map it to the embedding "
+        "by an MLP of two hidden_size layers",
+    )
 
 
 class AugmentationConfig(_Section):
@@ -229,6 +235,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "env.train_time_limit": None,
     "loss.reward_overshoot_steps": 0,
     "loss.embedding_prediction": False,
+    "network.encoder": "conv",
 }
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
@@ -637,6 +644,14 @@ def consistency_problems(config: RunConfig) -> list[str]:
         )
     if overshoot and config.iso_dream.enabled:
         problems.append("loss.reward_overshoot_steps is for RSSM branches; Iso-Dream's noncontrollable branch is not one")
+    state_frames = config.env.options.get("state_frames") is True
+    if (config.network.encoder == "state_code") != state_frames:
+        problems.append(
+            "network.encoder=state_code and the dmc env option state_frames=true go together (one reads what the "
+            f"other writes); got network.encoder={config.network.encoder} and state_frames={config.env.options.get('state_frames', False)}"
+        )
+    if config.network.encoder == "state_code" and config.iso_dream.enabled:
+        problems.append("network.encoder=state_code is not available with iso_dream.enabled (its branches have their own conv encoders)")
     if config.loss.embedding_prediction and config.iso_dream.enabled:
         problems.append("loss.embedding_prediction is not available with iso_dream.enabled (its world model has its own terms)")
     missing = [name for name in active_losses(config) if name not in config.loss.scales]

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ..envs import state_frames
 from .config import DreamerV3Config
 from .losses import symexp
 
@@ -57,6 +58,20 @@ class Encoder(nn.Module):
         batch_shape = images.shape[:-3]
         flat = images.reshape(-1, *images.shape[-3:]).contiguous(memory_format=self.memory_format)
         return self.project(self.convs(flat)).float().reshape(*batch_shape, -1)
+
+
+class StateCodeEncoder(nn.Module):
+    """``network.encoder: state_code`` (a diagnostic): the state vector that a state frame carries
+    (:mod:`minco_cli.envs.state_frames`), read back exactly, through an MLP of two ELU layers to the
+    embedding. Takes the :class:`Encoder`'s inputs, so the world model uses either alike."""
+
+    def __init__(self, embedding_size: int = 1024, hidden_size: int = 200) -> None:
+        super().__init__()
+        self.net = mlp(state_frames.capacity(), hidden_size, embedding_size, hidden_layers=2)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """images (..., 3, H, W) in [-1, 1], state frames -> embeddings (..., embedding_size)."""
+        return self.net(state_frames.decode_state(images.float())).float()
 
 
 class Decoder(nn.Module):

@@ -23,7 +23,18 @@ from .augment import random_shift
 from .behavior import PolicyInput
 from .branches import BranchState, ImaginedTrajectory, MaskedDecoder, Policy, concat_latents
 from .config import AugmentationConfig, DreamerV3Config, KLConfig, LossConfig, NetworkConfig, RunConfig, WorldConfig
-from .networks import Decoder, Encoder, InverseDynamics, ScalarHead, SimSiamPredictor, TwoHotHead, init_log_beta, mlp, scalar_head
+from .networks import (
+    Decoder,
+    Encoder,
+    InverseDynamics,
+    ScalarHead,
+    SimSiamPredictor,
+    StateCodeEncoder,
+    TwoHotHead,
+    init_log_beta,
+    mlp,
+    scalar_head,
+)
 from .behavior import frozen
 from .rssm import RSSM, LatentDistribution, Rollout, observe_views
 
@@ -80,12 +91,16 @@ class WorldModel(nn.Module):
         # plain dicts (the modules are registered under their names below): branch -> its RSSM, and
         # branch -> the branch whose encoder it filters (itself, or the first branch when shared)
         self.rssms: dict[str, RSSM] = {}
-        self.encoders: dict[str, Encoder] = {}
+        self.encoders: dict[str, Encoder | StateCodeEncoder] = {}
         self.encoder_of: dict[str, str] = {}
         for index, branch in enumerate(world.branches):
             prefix = "" if index == 0 else f"{branch.name}_"
             if branch.encoder == "own":
-                encoder = Encoder(network.embedding_size, image_size, network.cnn_depth, channels_last)
+                encoder = (
+                    StateCodeEncoder(network.embedding_size, network.hidden_size)
+                    if network.encoder == "state_code"
+                    else Encoder(network.embedding_size, image_size, network.cnn_depth, channels_last)
+                )
                 self.add_module(f"{prefix}encoder", encoder)
                 self.encoders[branch.name] = encoder
             self.encoder_of[branch.name] = branch.name if branch.encoder == "own" else self.branch_names[0]
