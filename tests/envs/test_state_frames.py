@@ -12,7 +12,6 @@ from minco_cli.trainer.augment import random_shift
 from minco_cli.trainer.config import ConfigError
 from minco_cli.trainer.networks import StateCodeEncoder
 from minco_cli.trainer.presets import resolve_config
-from minco_cli.trainer.run import train
 
 
 def _as_model_input(frames: np.ndarray) -> torch.Tensor:
@@ -71,19 +70,3 @@ def test_state_code_encoder_maps_frames_to_embeddings() -> None:
 def test_encoder_and_frames_must_go_together(overrides: dict) -> None:
     with pytest.raises(ConfigError, match="network.encoder=state_code and the dmc env option state_frames=true go together"):
         resolve_config("minco", "dmc:cartpole-balance", 0, overrides)
-
-
-def test_a_minco_run_trains_on_state_frames(tmp_path) -> None:
-    tiny = {
-        "env.time_limit": 40, "schedule.total_env_steps": 80, "schedule.prefill_env_steps": 40,
-        "schedule.train_every_env_steps": 20, "schedule.train_steps": 2, "schedule.batch_size": 3,
-        "schedule.sequence_length": 6, "schedule.eval_every_env_steps": 80, "schedule.eval_episodes": 1,
-        "schedule.checkpoint_every_env_steps": 80, "network.belief_size": 16, "network.state_size": 4,
-        "network.hidden_size": 16, "network.predictor_hidden": 8, "network.inverse_hidden": 16,
-        "behavior.horizon": 4, "behavior.action_samples": 8, "threads": 1, "loss.probe_decoder": False,
-        "network.encoder": "state_code", "env.options": {"state_frames": True},
-    }  # fmt: skip
-    config = resolve_config("minco", "dmc:cartpole-balance", 0, tiny)
-    train(config, tmp_path / "run")
-    records = [line for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines() if '"kind": "train"' in line]
-    assert records and '"loss/inverse_dynamics"' in records[0]

@@ -9,8 +9,9 @@ from minco_cli.trainer import losses
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.config import ConfigError, config_from_dict
 from minco_cli.trainer.errors import TrainingError
+from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer.run import train
-from trainer_helpers import run_records
+from trainer_helpers import finite_train_lines, run_records
 
 
 
@@ -128,3 +129,12 @@ def test_the_random_preset_acts_uniformly_takes_no_gradient_step_and_resumes_exa
     fresh = Agent(config, 2, torch.device("cpu")).state_dict()
     assert all(torch.equal(value, fresh[name]) for name, value in state.items())
     assert killed_and_resumed(config, tmp_path / "crashed") == records
+
+
+def test_a_minco_run_trains_on_state_frames(tiny_overrides, tmp_path):
+    overrides = {**tiny_overrides, "network.encoder": "state_code", "env.options": {"state_frames": True}, "loss.probe_decoder": False}
+    config = resolve_config("minco", "dmc:cartpole-balance", 0, overrides)
+    train(config, tmp_path / "run")
+    lines = finite_train_lines(tmp_path / "run", {"loss/reward", "loss/simsiam", "loss/inverse_dynamics"})
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["network"]["encoder"] == "state_code"
+    assert len(lines) >= 2
