@@ -122,7 +122,6 @@ class DMCEnv:
         self._action_high = spec.maximum.astype(np.float64)
         self.action_dim = int(spec.shape[0])
         self.observation_shape = (3, image_size, image_size)
-        self.image_size = image_size
         self.renderer: MujocoRenderer | None = None if state_frames else MujocoRenderer(self.physics, image_size, camera_id, render_path)
 
     @property
@@ -158,7 +157,7 @@ class DMCEnv:
         """The frame as uint8 (H, W, 3): the camera's, or with ``state_frames`` the state's code."""
         if self.renderer is None:
             state = np.concatenate(list(self.state_observation().values()))
-            return encode_state(state, self.image_size).transpose(1, 2, 0)
+            return encode_state(state, self.observation_shape[-1]).transpose(1, 2, 0)
         return self.renderer.render()
 
     def close(self) -> None:
