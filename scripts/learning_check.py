@@ -7,7 +7,9 @@ Two checks (``--check``):
   reductions from ``TOY_METHOD_OVERRIDES``.
 - ``dmc`` (``make learning-check-dmc``, at most 45 minutes on 2 CPU cores): MInCo on Distracted
   DMC cartpole-balance with the natural clips of ``../shared/data/videos/train`` (protocol
-  ``repo``), paper settings except what ``CHECKS["dmc"]`` states.
+  ``repo``), paper settings except what ``CHECKS["dmc"]`` states; training ends at 20,000
+  environment steps or after 40 minutes (``schedule.wall_clock_budget_minutes``), whichever comes
+  first, and the final evaluation follows.
 
 Prints the evaluation curve, the random policy's mean return over 20 episodes and the trained
 agent's final evaluation, and exits non-zero unless the agent's mean final return exceeds the
@@ -103,6 +105,9 @@ CHECKS: dict[str, Check] = {
             "schedule.eval_every_env_steps": 10_000,
             "schedule.eval_episodes": 5,
             "schedule.checkpoint_every_env_steps": 10_000,
+            # the 45 minutes hold the random policy's 20 episodes (about 2.5 minutes) and the final
+            # evaluation too; on a CPU too slow for 20,000 steps in that time, the clock ends training
+            "schedule.wall_clock_budget_minutes": 40,
             "replay.storage": "memory",
         },
     ),
@@ -191,12 +196,15 @@ def main() -> int:
     start = time.monotonic()
     random_returns = random_policy_returns(config, 20, args.seed)
     random_minutes = (time.monotonic() - start) / 60
-    train(config, run_dir)
+    summary = train(config, run_dir)
+    assert summary is not None  # no stop_at_env_step: train returns only when the run is done
     minutes = (time.monotonic() - start) / 60
     evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if '"kind": "eval"' in line]
     final = [value for record in evals[-check.final_evaluations :] for value in record["eval_returns"]]
     threshold = float(np.mean(random_returns) + max(10.0, 3 * np.std(random_returns)))
-    print(f"{method} on {check.task}, {config.schedule.total_env_steps} env steps, {minutes:.1f} min "
+    budget = config.schedule.wall_clock_budget_minutes
+    stopped = f" (of {config.schedule.total_env_steps}: the {budget:g}-minute budget ended training)" if "stopped_by" in summary else ""
+    print(f"{method} on {check.task}, {summary['env_steps']} env steps{stopped}, {minutes:.1f} min "
           f"({random_minutes:.1f} of them for the random policy's episodes), allocator {active_allocator()}")
     print("eval return by env step: " + ", ".join(f"{r['env_step']}: {r['eval_return']:.1f}" for r in evals))
     print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes)")

@@ -206,6 +206,11 @@ class ScheduleConfig(_Section):
         0, description="gradient steps of the world model and the value, not the actor, on the prefill data before "
         "the policy phase (not in the authors' code; Dreamer's own code pretrains 100 steps); 0: none, as the authors",
     )
+    wall_clock_budget_minutes: PositiveFloat | None = Field(
+        None, description="end training once the run's wall time (summed over resumes, prefill included) reaches "
+        "this, then evaluate once and finish; a run so stopped depends on the machine's speed. None: train for "
+        "total_env_steps, as the authors",
+    )
 
 
 class ReplayConfig(_Section):
@@ -236,6 +241,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "loss.reward_overshoot_steps": 0,
     "loss.embedding_prediction": False,
     "network.encoder": "conv",
+    "schedule.wall_clock_budget_minutes": None,
 }
 
 # Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so

@@ -60,6 +60,7 @@ class LoopState:
     prefilled: bool = False
     wall_time: float = 0.0
     last_eval_return: float | None = None
+    last_eval_agent_step: int | None = None
 
 
 class _Run:
@@ -131,6 +132,15 @@ class _Run:
     def wall_time(self) -> float:
         return self.loop.wall_time + time.monotonic() - self.session_start
 
+    def out_of_time(self) -> bool:
+        """Whether ``schedule.wall_clock_budget_minutes`` is set and spent."""
+        budget = self.config.schedule.wall_clock_budget_minutes
+        return budget is not None and self.wall_time() >= budget * 60
+
+    def training_left(self) -> bool:
+        """Policy-phase steps are left in the budget of environment steps and in the clock's."""
+        return self.loop.agent_step < self.total_agent_steps and not self.out_of_time()
+
     def log(self, kind: str, **values: Any) -> None:
         record = {
             "kind": kind,
@@ -181,7 +191,7 @@ class _Run:
         loop.episode_index += 1
         policy_state = self.agent.initial_policy_state()
         episode_return, length, done = 0.0, 0, False
-        while not done and (prefill or loop.agent_step < self.total_agent_steps):
+        while not done and (prefill or self.training_left()):
             if prefill:
                 action = self.random_action()
             else:
@@ -230,7 +240,10 @@ class _Run:
         diagnose_every = self.config.diagnostics.grad_cosine_every
         totals: dict[str, float] = {}
         cosines: list[float] = []
+        done_steps = 0
         for step in range(steps):
+            if self.out_of_time():
+                break
             arrays = self.replay.sample(schedule.batch_size, schedule.sequence_length, self.rng)
             diagnose = diagnose_every > 0 and step % diagnose_every == 0
             metrics = self.agent.train_step(self.agent.batch_to_device(arrays), self.loop.agent_step, diagnose, train_actor)
@@ -239,7 +252,10 @@ class _Run:
                 cosines.append(cosine)
             for name, value in metrics.items():
                 totals[name] = totals.get(name, 0.0) + value
-        averages: dict[str, Any] = {name: value / steps for name, value in totals.items()}
+            done_steps += 1
+        if not done_steps:
+            return
+        averages: dict[str, Any] = {name: value / done_steps for name, value in totals.items()}
         if cosines:
             averages["grad_cosine"] = cosines
         if not train_actor:
@@ -266,6 +282,7 @@ class _Run:
                 successes.append(success)
         loop.eval_index += 1
         loop.last_eval_return = float(np.mean(returns))
+        loop.last_eval_agent_step = loop.agent_step
         extra = {"eval_success": float(np.mean(successes))} if successes else {}
         self.log("eval", eval_return=loop.last_eval_return, eval_returns=returns, **extra)
         self.report_progress()
@@ -277,14 +294,19 @@ class _Run:
         checkpoint_every = self.config.schedule.checkpoint_every_env_steps // self.repeat
         if not resumed:
             self.loop.next_checkpoint = checkpoint_every
-        while self.loop.agent_step < self.total_agent_steps:
+        while self.training_left():
             self.play_episode(prefill=False)
             if self.loop.agent_step >= self.loop.next_checkpoint:
                 self.loop.next_checkpoint += checkpoint_every
                 self.checkpoint()
                 if stop_at_env_step is not None and self.loop.agent_step * self.repeat >= stop_at_env_step:
                     return None
-        self.evaluate_if_due()
+        # only the clock ends training before the budget of environment steps
+        stopped_by_clock = self.loop.agent_step < self.total_agent_steps
+        if not stopped_by_clock:
+            self.evaluate_if_due()
+        elif self.loop.last_eval_agent_step != self.loop.agent_step:
+            self.evaluate()
         self.checkpoint()
         summary = {
             "status": "done",
@@ -292,6 +314,8 @@ class _Run:
             "final_eval_return": self.loop.last_eval_return,
             "wall_time": round(self.wall_time(), 3),
         }
+        if stopped_by_clock:
+            summary["stopped_by"] = "wall_clock_budget"
         atomic_write_json(self.run_dir / "summary.json", summary)
         return summary
 

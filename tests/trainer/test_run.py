@@ -1,6 +1,7 @@
 """The run API end to end on the toy task: outputs, determinism, crash and resume."""
 
 import json
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -10,6 +11,7 @@ from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.config import ConfigError, config_from_dict
 from minco_cli.trainer.errors import TrainingError
 from minco_cli.trainer.presets import resolve_config
+from minco_cli.trainer import run as run_module
 from minco_cli.trainer.run import train
 from trainer_helpers import finite_train_lines, run_records
 
@@ -138,3 +140,45 @@ def test_a_minco_run_trains_on_state_frames(tiny_overrides, tmp_path):
     lines = finite_train_lines(tmp_path / "run", {"loss/reward", "loss/simsiam", "loss/inverse_dynamics"})
     assert json.loads((tmp_path / "run" / "config.json").read_text())["network"]["encoder"] == "state_code"
     assert len(lines) >= 2
+
+
+@pytest.fixture
+def minute_per_gradient_step(monkeypatch):
+    """The run loop's clock moves one minute on each gradient step and at no other time, so a
+    wall-clock budget ends a run at the same step on any machine; returns the steps counted."""
+    clock = {"seconds": 0.0, "steps": 0}
+    monkeypatch.setattr(run_module, "time", SimpleNamespace(monotonic=lambda: clock["seconds"]))
+    original = Agent.train_step
+
+    def timed(self, *args, **kwargs):
+        clock["seconds"] += 60.0
+        clock["steps"] += 1
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Agent, "train_step", timed)
+    return clock
+
+
+def test_a_wall_clock_budget_ends_training_evaluates_once_more_and_counts_time_over_resumes(tiny_config, tmp_path, minute_per_gradient_step):
+    config = tiny_config("minco", **{"schedule.wall_clock_budget_minutes": 4.5})
+    summary = train(config, tmp_path / "straight")
+    # rounds of 2 steps at env steps 0 and 20; at 40 the first step passes 4.5 minutes and ends the round
+    assert minute_per_gradient_step["steps"] == 5
+    assert summary["stopped_by"] == "wall_clock_budget" and summary["env_steps"] == 42
+    records = run_records(tmp_path / "straight")
+    assert [r["env_step"] for r in records if r["kind"] == "eval"] == [0, 40, 42]
+    assert records[-1]["kind"] == "eval"
+    assert [r["env_step"] for r in records if r["kind"] == "train"] == [0, 20, 40]
+    assert train(config, tmp_path / "straight") == summary
+
+    # stopped at the checkpoint of env step 40 (4 minutes spent), the resumed session has half a minute left
+    assert train(config, tmp_path / "resumed", stop_at_env_step=40) is None
+    assert minute_per_gradient_step["steps"] == 5 + 4
+    assert train(config, tmp_path / "resumed")["env_steps"] == 42
+    assert minute_per_gradient_step["steps"] == 5 + 5
+    assert run_records(tmp_path / "resumed") == records
+
+
+def test_without_a_wall_clock_budget_the_setting_stays_out_of_config_json(tiny_config):
+    assert "wall_clock_budget_minutes" not in tiny_config("minco").to_dict()["schedule"]
+    assert tiny_config("minco", **{"schedule.wall_clock_budget_minutes": 45}).to_dict()["schedule"]["wall_clock_budget_minutes"] == 45
