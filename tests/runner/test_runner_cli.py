@@ -218,10 +218,22 @@ def test_backend_mistakes_are_command_line_errors(write_recipe, tmp_path: Path, 
     assert not (tmp_path / "queue.sqlite").exists()
 
 
+# 10 rounds of 100 gradient steps at 2 s each, acting free
+ESTIMATE_TIMING = {"batch_size": 50, "sequence_length": 50, "seconds_per_gradient_step": 2.0, "seconds_per_action": 0.0}
+ESTIMATE_SCHEDULE = {"total_env_steps": 10_000, "train_every_env_steps": 1000, "train_steps": 100, "batch_size": 50, "sequence_length": 50}
+
+
 def test_the_estimate_counts_model_warmup_steps() -> None:
-    timing = {"batch_size": 50, "sequence_length": 50, "seconds_per_gradient_step": 2.0, "seconds_per_action": 0.0}
-    schedule = {"total_env_steps": 10_000, "train_every_env_steps": 1000, "train_steps": 100, "batch_size": 50, "sequence_length": 50}
+    timing, schedule = ESTIMATE_TIMING, ESTIMATE_SCHEDULE
     job = SimpleNamespace(config={"schedule": schedule, "env": {"action_repeat": 2}})
     assert job_seconds(job, timing) == 10 * 100 * 2.0
     job.config["schedule"] = {**schedule, "model_warmup_steps": 300}
     assert job_seconds(job, timing) == (10 * 100 + 300) * 2.0
+
+
+def test_the_estimate_of_a_job_with_a_wall_clock_budget_is_at_most_the_budget() -> None:
+    timing, schedule = ESTIMATE_TIMING, ESTIMATE_SCHEDULE
+    job = SimpleNamespace(config={"schedule": {**schedule, "wall_clock_budget_minutes": 10}, "env": {"action_repeat": 2}})
+    assert job_seconds(job, timing) == 10 * 60
+    job.config["schedule"]["wall_clock_budget_minutes"] = 60
+    assert job_seconds(job, timing) == 10 * 100 * 2.0
