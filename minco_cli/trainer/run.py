@@ -234,7 +234,8 @@ class _Run:
 
     def train_round(self, steps: int | None = None, train_actor: bool = True) -> None:
         """``steps`` gradient steps (default ``schedule.train_steps``) and one ``train`` line of their
-        averages; a round with ``train_actor`` False is the model warm-up, logged as ``phase: warmup``."""
+        averages; a round with ``train_actor`` False is the model warm-up, logged as ``phase: warmup``.
+        A spent wall-clock budget ends the round early (no line when no step ran)."""
         schedule = self.config.schedule
         steps = steps or schedule.train_steps
         diagnose_every = self.config.diagnostics.grad_cosine_every
