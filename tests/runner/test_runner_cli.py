@@ -6,7 +6,7 @@ import sqlite3
 import time
 from contextlib import closing
 from pathlib import Path
-from types import SimpleNamespace
+from typing import Any
 
 import pytest
 from cli_app import app
@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from minco_cli.runner.api import plan
 from minco_cli.runner.estimate import job_seconds, save_timings
+from minco_cli.runner.expand import Job
 from minco_cli.runner.overrides import parse_selection
 
 cli = CliRunner(env={"COLUMNS": "400"})  # no wrapping of long messages and paths
@@ -223,9 +224,15 @@ ESTIMATE_TIMING = {"batch_size": 50, "sequence_length": 50, "seconds_per_gradien
 ESTIMATE_SCHEDULE = {"total_env_steps": 10_000, "train_every_env_steps": 1000, "train_steps": 100, "batch_size": 50, "sequence_length": 50}
 
 
+def estimate_job(schedule: dict[str, Any]) -> Job:
+    """A job whose config holds only what ``job_seconds`` reads."""
+    config = {"schedule": schedule, "env": {"action_repeat": 2}}
+    return Job(recipe="r", method="minco", preset="minco", task="toy:reach", seed=0, variables={}, config=config, hash="0" * 64, run_dir="r")
+
+
 def test_the_estimate_counts_model_warmup_steps() -> None:
     timing, schedule = ESTIMATE_TIMING, ESTIMATE_SCHEDULE
-    job = SimpleNamespace(config={"schedule": schedule, "env": {"action_repeat": 2}})
+    job = estimate_job(dict(schedule))
     assert job_seconds(job, timing) == 10 * 100 * 2.0
     job.config["schedule"] = {**schedule, "model_warmup_steps": 300}
     assert job_seconds(job, timing) == (10 * 100 + 300) * 2.0
@@ -233,7 +240,7 @@ def test_the_estimate_counts_model_warmup_steps() -> None:
 
 def test_the_estimate_of_a_job_with_a_wall_clock_budget_is_at_most_the_budget() -> None:
     timing, schedule = ESTIMATE_TIMING, ESTIMATE_SCHEDULE
-    job = SimpleNamespace(config={"schedule": {**schedule, "wall_clock_budget_minutes": 10}, "env": {"action_repeat": 2}})
+    job = estimate_job({**schedule, "wall_clock_budget_minutes": 10})
     assert job_seconds(job, timing) == 10 * 60
     job.config["schedule"]["wall_clock_budget_minutes"] = 60
     assert job_seconds(job, timing) == 10 * 100 * 2.0
