@@ -204,7 +204,7 @@ def main() -> int:
     threshold = float(np.mean(random_returns) + max(10.0, 3 * np.std(random_returns)))
     budget = config.schedule.wall_clock_budget_minutes
     stopped = f" (of {config.schedule.total_env_steps}: the {budget:g}-minute budget ended training)" if "stopped_by" in summary else ""
-    print(f"{method} on {check.task}, {summary['env_steps']} env steps{stopped}, {minutes:.1f} min "
+    print(f"{method} on {config.env.task}, {summary['env_steps']} env steps{stopped}, {minutes:.1f} min "
           f"({random_minutes:.1f} of them for the random policy's episodes), allocator {active_allocator()}")
     print("eval return by env step: " + ", ".join(f"{r['env_step']}: {r['eval_return']:.1f}" for r in evals))
     print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes)")
