@@ -165,7 +165,7 @@ def bench_trainer_command(
     steps: Annotated[int, typer.Option(help="timed gradient steps per method, after one warm-up")] = 3,
     device: Annotated[str, typer.Option(help="auto, cpu or cuda")] = "auto",
     precision: Annotated[
-        list[str], typer.Option("--precision", help="fp32, bf16 or auto (repeatable with --against: one row each)")
+        list[str], typer.Option("--precision", help="fp32, bf16 or auto (repeatable: one row per method and precision)")
     ] = ["fp32"],
     against: Annotated[
         Path | None,
@@ -196,16 +196,17 @@ def bench_trainer_command(
         _bench_against(against, methods, precision, allocators, rounds, threads, device)
         return
     try:
-        timings = time_trainer(methods, batch_size, sequence_length, steps, device, precision=precision[0])
+        timings = time_trainer(methods, batch_size, sequence_length, steps, device, precisions=precision)
     except ConfigError as error:
         raise _fail(error) from None
     reference = timings[0].seconds_per_gradient_step
     table = Table(title=f"Trainer speed, batch {batch_size} x {sequence_length}, device {timings[0].device}")
-    for column in ("method", "s / gradient step", f"x {timings[0].method}", "ms / action", "hours / 1M env steps*"):
+    for column in ("method", "precision", "s / gradient step", f"x {timings[0].method} {timings[0].precision}", "ms / action", "hours / 1M env steps*"):
         table.add_column(column, justify="right")
     for timing in timings:
         table.add_row(
             timing.method,
+            timing.precision,
             f"{timing.seconds_per_gradient_step:.3f}",
             f"{timing.seconds_per_gradient_step / reference:.2f}",
             f"{1000 * timing.seconds_per_action:.1f}",

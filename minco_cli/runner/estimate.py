@@ -30,14 +30,25 @@ def cache_path() -> Path:
 
 
 def save_timings(timings: Sequence[Mapping[str, Any]]) -> Path:
-    """Keep ``minco bench trainer``'s timings (one mapping per method), newest per method and device."""
+    """Keep ``minco bench trainer``'s timings (one mapping per method and precision), newest per
+    method, precision and device."""
     path = cache_path()
     path.parent.mkdir(parents=True, exist_ok=True)
-    kept = {(entry["method"], entry["device"]): entry for entry in load_timings()}
+    kept = {_timing_key(entry): entry for entry in load_timings()}
     for timing in timings:
-        kept[(timing["method"], timing["device"])] = {**timing, "measured_at": time.time()}
-    atomic_write_json(path, sorted(kept.values(), key=lambda entry: (entry["device"], entry["method"])))
+        kept[_timing_key(timing)] = {**timing, "measured_at": time.time()}
+    atomic_write_json(path, sorted(kept.values(), key=_timing_key))
     return path
+
+
+def _timing_key(entry: Mapping[str, Any]) -> tuple[str, str, str]:
+    # timings saved before precision was recorded were float32
+    return entry["device"], entry["method"], entry.get("precision", "fp32")
+
+
+def _label(method: str, precision: str) -> str:
+    """``minco``, or ``minco (bf16)`` at another precision than float32."""
+    return method if precision == "fp32" else f"{method} ({precision})"
 
 
 def load_timings() -> list[dict[str, Any]]:
@@ -77,10 +88,12 @@ def estimate(jobs: Sequence[Job], timings: Sequence[Mapping[str, Any]]) -> Estim
     if not timings:
         return None
     device = max(timings, key=lambda entry: entry.get("measured_at", 0.0))["device"]
-    by_method = {entry["method"]: entry for entry in timings if entry["device"] == device}
-    timed = [job for job in jobs if job.preset in by_method]
-    seconds = sum(job_seconds(job, by_method[job.preset]) for job in timed)
-    missing = sorted({job.preset for job in jobs} - set(by_method))
+    measured = {_label(*_timing_key(entry)[1:]): entry for entry in timings if entry["device"] == device}
+    # a job runs at its config's precision, so only a timing at that precision holds for it
+    labels = [_label(job.preset, job.config.get("precision", "fp32")) for job in jobs]
+    timed = [(job, measured[label]) for job, label in zip(jobs, labels) if label in measured]
+    seconds = sum(job_seconds(job, timing) for job, timing in timed)
+    missing = sorted(set(labels) - set(measured))
     return Estimate(hours=seconds / 3600, estimated_jobs=len(timed), missing_methods=missing, device=device)
 
 

@@ -1,6 +1,6 @@
-"""``minco bench trainer``: seconds per gradient step and per action, per method, side by side.
+"""``minco bench trainer``: seconds per gradient step and per action, per method and precision, side by side.
 
-Every method is timed in the same process on the same random batch, so the ratios are
+Every method (at every precision asked for) is timed in the same process on the same random batch, so the ratios are
 comparable even on a noisy machine; the projected hours assume the paper's schedule (100 gradient
 steps per 1,000 environment steps) and leave out environment stepping and rendering, which
 ``minco bench envs`` measures.
@@ -8,7 +8,9 @@ steps per 1,000 environment steps) and leave out environment stepping and render
 
 from __future__ import annotations
 
+import itertools
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +29,7 @@ class TrainerTiming:
     seconds_per_gradient_step: float
     seconds_per_action: float
     device: str
+    precision: str = "fp32"
 
     def hours_per_million_env_steps(self, gradient_steps_per_1000_env_steps: int = 100, action_repeat: int = 2) -> float:
         """Training and acting time of a 1M-environment-step run at this speed."""
@@ -42,9 +45,9 @@ def time_trainer(
     steps: int = 3,
     device: str = "auto",
     action_dim: int = 6,
-    precision: str = "fp32",
+    precisions: Sequence[str] = ("fp32",),
 ) -> list[TrainerTiming]:
-    """Time ``steps`` gradient steps (after one warm-up) and 50 actions of each method."""
+    """Time ``steps`` gradient steps (after one warm-up) and 50 actions of each method at each precision."""
     torch_device = resolve_device(device)
     rng = np.random.default_rng(0)
     arrays: dict[str, np.ndarray] = {
@@ -54,7 +57,7 @@ def time_trainer(
         "is_last": np.zeros((sequence_length, batch_size), np.float32),
     }
     timings = []
-    for method in methods:
+    for method, precision in itertools.product(methods, precisions):
         config = resolve_config(
             method, "toy:reach", 0, {"precision": precision, "schedule.batch_size": batch_size, "schedule.sequence_length": sequence_length}
         )
@@ -75,7 +78,7 @@ def time_trainer(
             _, policy_state = agent.act(frame, policy_state, explore=True)
         _synchronise(torch_device)
         per_action = (time.perf_counter() - start) / 50
-        timings.append(TrainerTiming(method, batch_size, sequence_length, per_step, per_action, str(torch_device)))
+        timings.append(TrainerTiming(method, batch_size, sequence_length, per_step, per_action, str(torch_device), precision))
     return timings
 
 

@@ -14,7 +14,7 @@ from runner_helpers import JOBS, toy_recipe
 from typer.testing import CliRunner
 
 from minco_cli.runner.api import plan
-from minco_cli.runner.estimate import job_seconds, save_timings
+from minco_cli.runner.estimate import estimate, job_seconds, save_timings
 from minco_cli.runner.expand import Job
 from minco_cli.runner.overrides import parse_selection
 
@@ -236,6 +236,18 @@ def test_the_estimate_counts_model_warmup_steps() -> None:
     assert job_seconds(job, timing) == 10 * 100 * 2.0
     job.config["schedule"] = {**schedule, "model_warmup_steps": 300}
     assert job_seconds(job, timing) == (10 * 100 + 300) * 2.0
+
+
+def test_the_estimate_takes_the_timing_at_the_jobs_precision() -> None:
+    fp32_job, bf16_job = estimate_job(dict(ESTIMATE_SCHEDULE)), estimate_job(dict(ESTIMATE_SCHEDULE))
+    bf16_job.config["precision"] = "bf16"
+    fp32 = {"method": "minco", "device": "cpu", **ESTIMATE_TIMING}  # saved before precision was recorded
+    bf16 = {**fp32, "precision": "bf16", "seconds_per_gradient_step": 0.5}
+    both = estimate([fp32_job, bf16_job], [fp32, bf16])
+    assert both is not None and both.missing_methods == []
+    assert both.hours * 3600 == pytest.approx(10 * 100 * 2.0 + 10 * 100 * 0.5)
+    fp32_only = estimate([fp32_job, bf16_job], [fp32])
+    assert fp32_only is not None and fp32_only.estimated_jobs == 1 and fp32_only.missing_methods == ["minco (bf16)"]
 
 
 def test_the_estimate_of_a_job_with_a_wall_clock_budget_is_at_most_the_budget() -> None:

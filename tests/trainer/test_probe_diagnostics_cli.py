@@ -8,6 +8,7 @@ import torch
 from typer.testing import CliRunner
 
 from minco_cli.cli import app
+from minco_cli.runner.estimate import CACHE_FILE
 from minco_cli.trainer.config import ConfigError
 from minco_cli.trainer.diagnostics import encoder_gradient_cosine
 from minco_cli.trainer.probe import probe_reconstructions
@@ -76,3 +77,15 @@ def test_bench_trainer_projects_hours_and_prints_a_row_per_method():
     )
     assert result.exit_code == 0, result.output
     assert "repo" in result.output and "dreamer" in result.output and "x repo" in result.output
+
+
+def test_bench_trainer_times_each_precision_asked_for(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINCO_CACHE_DIR", str(tmp_path))
+    result = CliRunner().invoke(
+        app, ["bench", "trainer", "--method", "repo", "--precision", "fp32", "--precision", "bf16", "--batch-size", "2",
+              "--sequence-length", "4", "--steps", "1"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "bf16" in result.output
+    saved = json.loads((tmp_path / CACHE_FILE).read_text())
+    assert sorted(entry["precision"] for entry in saved) == ["bf16", "fp32"]
