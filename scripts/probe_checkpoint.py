@@ -707,7 +707,11 @@ def main() -> int:
     parser.add_argument("--set", dest="assignments", action="append", default=[], help="KEY=VALUE change to the run's config")
     parser.add_argument("--steps", type=int, default=300, help="reward-fit, actor, frame-fit: gradient steps")
     parser.add_argument("--every", type=int, default=50, help="reward-fit, actor, frame-fit: print every this many steps")
-    parser.add_argument("--episodes", type=int, default=2, help="actor: evaluation episodes; action-effect: episodes per fixed policy; state-readout, frame-fit: random-action episodes")
+    parser.add_argument(
+        "--episodes", type=int, default=None,
+        help="actor: evaluation episodes (default 2); action-effect: episodes per fixed policy (default 2); "
+        "state-readout, frame-fit: random-action episodes (default 16: with 2 the ridge read-out's held-out R^2 can go far below 0)",
+    )
     parser.add_argument("--magnitudes", action="store_true", help="state-readout: also read each variable's magnitude |v| (a latent with |v| and not v has dropped v's sign)")
     parser.add_argument("--components", default="", help="state-readout: comma-separated counts k (e.g. 16,64,256): also read the state from the embedding's top k principal components")
     parser.add_argument("--from-checkpoint", action="store_true", help="reward-fit: start from the checkpoint's world model at its agent step, not a fresh one")
@@ -718,6 +722,8 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=512, help="frame-fit: frames per gradient step (default: the check's 16 x 32)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     args = parser.parse_args()
+    if args.episodes is None:
+        args.episodes = 16 if args.probe in ("state-readout", "frame-fit") else 2
     components = parse_counts(args.components)  # refused before any checkpoint is read
     if args.threads:
         torch.set_num_threads(args.threads)
