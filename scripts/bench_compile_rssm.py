@@ -10,6 +10,7 @@ compiled call took (compiling included). The figures of ``docs/benchmarks.md`` c
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 from collections.abc import Callable
 from typing import cast
@@ -75,7 +76,7 @@ def main() -> None:
         for _ in range(args.rounds):
             times["eager"].append(unrolled_seconds(rssm, eager, batch, steps))
             times["compiled"].append(unrolled_seconds(rssm, compiled, batch, steps))
-        median = {name: sorted(values)[len(values) // 2] for name, values in times.items()}
+        median = {name: statistics.median(values) for name, values in times.items()}
         print(f"| {label} | {median['eager']:.3f} | {median['compiled']:.3f} | {median['eager'] / median['compiled']:.2f} | {first_call:.0f} |", flush=True)
         torch._dynamo.reset()
 
