@@ -31,14 +31,18 @@ CASES = [
 
 
 def make_step(rssm: RSSM, imagination: bool) -> Step:
-    """One step returning (belief, sampled state, prior mean, prior std, and two more tensors for the loss)."""
+    """One step returning (belief, sampled state, prior mean, prior std, and a mean and std for the loss).
+
+    The second pair is the posterior's in the filter; imagination has none, so it repeats the prior's
+    (a log of the sample or the belief, whose entries can be negative, would make the loss NaN).
+    """
 
     def step(belief: torch.Tensor, state: torch.Tensor, action: torch.Tensor, embedding_share: torch.Tensor) -> tuple[torch.Tensor, ...]:
         belief, distribution = rssm.transition(belief, state, action)
         prior = cast(Gaussian, distribution)  # an RSSM without classes has Gaussian latents
         if imagination:
             sample = prior.sample()
-            return belief, sample, prior.mean, prior.std, sample, belief
+            return belief, sample, prior.mean, prior.std, prior.mean, prior.std
         posterior = cast(Gaussian, rssm.posterior_from_share(belief, embedding_share))
         return belief, posterior.sample(), prior.mean, prior.std, posterior.mean, posterior.std
 
