@@ -1,16 +1,18 @@
 """``minco bench trainer``: seconds per gradient step and per action, per method and precision, side by side.
 
-Every method (at every precision asked for) is timed in the same process on the same random batch, so the ratios are
-comparable even on a noisy machine; the projected hours assume the paper's schedule (100 gradient
-steps per 1,000 environment steps) and leave out environment stepping and rendering, which
-``minco bench envs`` measures.
+Every method (at every precision asked for) is timed in the same process on the same random batch,
+taking turns one gradient step at a time, so the ratios are comparable even on a noisy machine; the
+projected hours assume the paper's schedule (100 gradient steps per 1,000 environment steps) and
+leave out environment stepping and rendering, which ``minco bench envs`` measures.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
+import statistics
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +21,7 @@ import torch
 from .agent import Agent
 from .presets import resolve_config
 from .run import resolve_device
+from .world_model import Batch
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,12 @@ def time_trainer(
     action_dim: int = 6,
     precisions: Sequence[str] = ("fp32",),
 ) -> list[TrainerTiming]:
-    """Time ``steps`` gradient steps (after one warm-up) and 50 actions of each method at each precision."""
+    """Time ``steps`` gradient steps and 50 actions of each method at each precision, taking turns.
+
+    Every agent is built and makes one warm-up step first; then each round gives every agent one
+    gradient step in turn (and, after the training rounds, ten actions each for five rounds), so a
+    change in the machine's speed falls on all of them alike. Each figure is the median over rounds.
+    """
     torch_device = resolve_device(device)
     rng = np.random.default_rng(0)
     arrays: dict[str, np.ndarray] = {
@@ -56,7 +64,7 @@ def time_trainer(
         "rewards": rng.uniform(0, 1, (sequence_length, batch_size)).astype(np.float32),
         "is_last": np.zeros((sequence_length, batch_size), np.float32),
     }
-    timings = []
+    agents: dict[tuple[str, str], tuple[Agent, Batch]] = {}
     for method, precision in itertools.product(methods, precisions):
         config = resolve_config(
             method, "toy:reach", 0, {"precision": precision, "schedule.batch_size": batch_size, "schedule.sequence_length": sequence_length}
@@ -65,21 +73,48 @@ def time_trainer(
         agent = Agent(config, action_dim, torch_device)
         batch = agent.batch_to_device(arrays)
         agent.train_step(batch, agent_step=0)
-        _synchronise(torch_device)
-        start = time.perf_counter()
-        for _ in range(steps):
-            agent.train_step(batch, agent_step=0)
-        _synchronise(torch_device)
-        per_step = (time.perf_counter() - start) / steps
-        policy_state = agent.initial_policy_state()
-        frame = arrays["frames"][0, 0]
-        start = time.perf_counter()
-        for _ in range(50):
-            _, policy_state = agent.act(frame, policy_state, explore=True)
-        _synchronise(torch_device)
-        per_action = (time.perf_counter() - start) / 50
-        timings.append(TrainerTiming(method, batch_size, sequence_length, per_step, per_action, str(torch_device), precision))
-    return timings
+        agents[(method, precision)] = (agent, batch)
+    step_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
+    for _ in range(steps):
+        for key, (agent, batch) in agents.items():
+            step_seconds[key].append(_seconds(functools.partial(agent.train_step, batch, agent_step=0), torch_device))
+    frame = arrays["frames"][0, 0]
+    action_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
+    for _ in range(_ACTING_ROUNDS):
+        for key, (agent, _batch) in agents.items():
+            action_seconds[key].append(_seconds(functools.partial(_act, agent, frame, _ACTIONS_PER_ROUND), torch_device) / _ACTIONS_PER_ROUND)
+    return [
+        TrainerTiming(
+            method,
+            batch_size,
+            sequence_length,
+            statistics.median(step_seconds[(method, precision)]),
+            statistics.median(action_seconds[(method, precision)]),
+            str(torch_device),
+            precision,
+        )
+        for method, precision in agents
+    ]
+
+
+_ACTING_ROUNDS = 5
+_ACTIONS_PER_ROUND = 10
+
+
+def _act(agent: Agent, frame: np.ndarray, actions: int) -> None:
+    """``actions`` exploring actions from a fresh policy state, as one episode's first steps."""
+    policy_state = agent.initial_policy_state()
+    for _ in range(actions):
+        _, policy_state = agent.act(frame, policy_state, explore=True)
+
+
+def _seconds(call: Callable[[], object], device: torch.device) -> float:
+    """Wall seconds of ``call()``, with the device's queued work finished before the clock stops."""
+    _synchronise(device)
+    start = time.perf_counter()
+    call()
+    _synchronise(device)
+    return time.perf_counter() - start
 
 
 def _synchronise(device: torch.device) -> None:

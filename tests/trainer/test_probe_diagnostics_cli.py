@@ -89,3 +89,24 @@ def test_bench_trainer_times_each_precision_asked_for(tmp_path, monkeypatch):
     assert "bf16" in result.output
     saved = json.loads((tmp_path / CACHE_FILE).read_text())
     assert sorted(entry["precision"] for entry in saved) == ["bf16", "fp32"]
+
+
+def test_bench_trainer_times_methods_in_turn_one_step_at_a_time(monkeypatch):
+    from minco_cli.trainer import bench
+    from minco_cli.trainer.agent import Agent
+
+    calls: list[int] = []
+    train_step = Agent.train_step
+
+    def recorded(agent, *args, **kwargs):
+        calls.append(id(agent))
+        return train_step(agent, *args, **kwargs)
+
+    monkeypatch.setattr(Agent, "train_step", recorded)
+    timings = bench.time_trainer(["repo", "dreamer"], batch_size=2, sequence_length=4, steps=2, device="cpu", action_dim=2)
+    assert [timing.method for timing in timings] == ["repo", "dreamer"]
+    first, second = calls[0], calls[1]
+    assert first != second
+    # one warm-up step each, then the timed steps alternate
+    assert calls == [first, second, first, second, first, second]
+    assert all(timing.seconds_per_gradient_step > 0 and timing.seconds_per_action > 0 for timing in timings)
