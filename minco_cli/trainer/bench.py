@@ -77,12 +77,12 @@ def time_trainer(
     step_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
     for _ in range(steps):
         for key, (agent, batch) in agents.items():
-            step_seconds[key].append(_seconds(functools.partial(agent.train_step, batch, agent_step=0), torch_device))
+            step_seconds[key].append(timed_seconds(functools.partial(agent.train_step, batch, agent_step=0), torch_device))
     frame = arrays["frames"][0, 0]
     action_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
     for _ in range(_ACTING_ROUNDS):
         for key, (agent, _batch) in agents.items():
-            action_seconds[key].append(_seconds(functools.partial(_act, agent, frame, _ACTIONS_PER_ROUND), torch_device) / _ACTIONS_PER_ROUND)
+            action_seconds[key].append(timed_seconds(functools.partial(_act, agent, frame, _ACTIONS_PER_ROUND), torch_device) / _ACTIONS_PER_ROUND)
     return [
         TrainerTiming(
             method,
@@ -108,7 +108,7 @@ def _act(agent: Agent, frame: np.ndarray, actions: int) -> None:
         _, policy_state = agent.act(frame, policy_state, explore=True)
 
 
-def _seconds(call: Callable[[], object], device: torch.device) -> float:
+def timed_seconds(call: Callable[[], object], device: torch.device) -> float:
     """Wall seconds of ``call()``, with the device's queued work finished before the clock stops."""
     _synchronise(device)
     start = time.perf_counter()

@@ -24,6 +24,7 @@ training round of the config's cadence.
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -38,7 +39,7 @@ from minco_cli.commands.envs import DMC_RENDER_PATHS, BenchCase
 from minco_cli.envs import ActionRepeat, PixelEnv, make_env, parse_task_id
 
 from .agent import Agent, PolicyState
-from .bench import _synchronise
+from .bench import timed_seconds
 from .config import RunConfig, ScheduleConfig
 from .presets import resolve_config
 from .replay import SequenceReplay
@@ -272,11 +273,7 @@ def _seconds_per_gradient_step(agent: Agent, replay: SequenceReplay, batch_size:
     """One gradient step on a sampled batch, after one warm-up step."""
     batch = agent.batch_to_device(replay.sample(batch_size, length, rng))
     agent.train_step(batch, agent_step=0)
-    _synchronise(agent.device)
-    start = time.perf_counter()
-    agent.train_step(batch, agent_step=0)
-    _synchronise(agent.device)
-    return time.perf_counter() - start
+    return timed_seconds(functools.partial(agent.train_step, batch, agent_step=0), agent.device)
 
 
 def time_sampling(
