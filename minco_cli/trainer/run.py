@@ -203,9 +203,11 @@ class _Run:
             frame, done = next_frame, terminated or truncated
             episode_return += reward
             length += 1
-        # a budget that ends mid-episode ends the stored episode there too
+        # a budget that ends mid-episode ends the stored episode there too; its record says so, since
+        # its return (after as little as one step when a round spends the clock) is no episode's return
         self.replay.add(frame, np.zeros(self.action_dim, np.float32), 0.0, is_last=True)
-        self.log("episode", phase="prefill" if prefill else "train", length=length, **{"return": episode_return})
+        cut = {} if done else {"cut_by_budget": True}
+        self.log("episode", phase="prefill" if prefill else "train", length=length, **{"return": episode_return}, **cut)
         return length
 
     def random_action(self) -> np.ndarray:

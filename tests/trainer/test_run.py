@@ -169,6 +169,10 @@ def test_a_wall_clock_budget_ends_training_evaluates_once_more_and_counts_time_o
     assert [r["env_step"] for r in records if r["kind"] == "eval"] == [0, 40, 42]
     assert records[-1]["kind"] == "eval"
     assert [r["env_step"] for r in records if r["kind"] == "train"] == [0, 20, 40]
+    # the episode the clock ended after one agent step says so; the ones the environment ended do not
+    episodes = [r for r in records if r["kind"] == "episode"]
+    assert episodes[-1]["length"] == 1 and episodes[-1]["cut_by_budget"] is True
+    assert not any("cut_by_budget" in r for r in episodes[:-1])
     assert train(config, tmp_path / "straight") == summary
 
     # stopped at the checkpoint of env step 40 (4 minutes spent), the resumed session has half a minute left
