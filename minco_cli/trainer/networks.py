@@ -106,9 +106,22 @@ class Decoder(nn.Module):
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
         batch_shape = latent.shape[:-1]
         # no nonlinearity between the projection and the first deconvolution (Dreamer)
-        hidden = self.project(latent.reshape(-1, latent.shape[-1])).reshape(-1, self.embedding_size, 1, 1)
-        images = self.deconvs(hidden.contiguous(memory_format=self.memory_format))
+        hidden = self.project(latent.reshape(-1, latent.shape[-1]))
+        images = self.deconvs[1:](self._first_deconvolution(hidden).contiguous(memory_format=self.memory_format))
         return images.float().contiguous().reshape(*batch_shape, self.out_channels, 64, 64)
+
+    def _first_deconvolution(self, hidden: torch.Tensor) -> torch.Tensor:
+        """``self.deconvs[0]`` on ``hidden`` as a 1 x 1 image, computed as the one matrix product it is.
+
+        Each output pixel of a transposed convolution of a 1 x 1 input is the input times one slice
+        of the kernel; oneDNN's transposed-convolution backward for this shape is several times
+        slower than the matrix product (``docs/benchmarks.md``). Same parameters, same result.
+        """
+        first = self.deconvs[0]
+        out_channels, height, width = first.out_channels, *first.kernel_size
+        weight = first.weight.reshape(self.embedding_size, out_channels * height * width).t()
+        bias = first.bias.repeat_interleave(height * width)
+        return F.linear(hidden, weight, bias).reshape(-1, out_channels, height, width)
 
 
 def mlp(in_size: int, hidden_size: int, out_size: int, hidden_layers: int, activation: type[nn.Module] = nn.ELU) -> nn.Sequential:

@@ -50,6 +50,25 @@ def test_channels_last_convolutions_match_the_plain_layout(module_class, args, m
     torch.testing.assert_close(_gradients(fast), _gradients(plain), rtol=1e-4, atol=1e-5)
 
 
+def test_decoder_first_deconvolution_as_a_matrix_product_matches_the_transposed_convolution():
+    torch.manual_seed(0)
+    decoder = Decoder(20, 1024, 8, channels_last=False, out_channels=4)
+    latent = torch.randn(2, 3, 20)
+
+    def through_the_layers() -> torch.Tensor:
+        hidden = decoder.project(latent.reshape(-1, 20)).reshape(-1, 1024, 1, 1)
+        return decoder.deconvs(hidden).reshape(2, 3, 4, 64, 64)
+
+    results = []
+    for forward in (through_the_layers, lambda: decoder(latent)):
+        decoder.zero_grad()
+        images = forward()
+        images.square().sum().backward()
+        results.append((images.detach(), _gradients(decoder)))
+    torch.testing.assert_close(results[1][0], results[0][0], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(results[1][1], results[0][1], rtol=1e-4, atol=1e-5)
+
+
 def test_one_batched_encoder_call_equals_one_call_per_view():
     _, encoder = _twin(Encoder, 1024, 64, 8)
     views = [torch.rand(4, 3, 3, 64, 64) for _ in range(2)]
