@@ -186,7 +186,7 @@ def test_probe_subset_changes_only_the_probe_term(tiny_config, make_batch):
         torch.manual_seed(0)
         model = WorldModel.from_config(tiny_config("minco", **{"loss.probe_sequences": sequences}), action_dim=2)
         torch.manual_seed(1)
-        outputs[sequences] = {name: float(term) for name, term in model.losses(batch, agent_step=0).losses.items()}
+        outputs[sequences] = {name: float(term.detach()) for name, term in model.losses(batch, agent_step=0).losses.items()}
     subset, whole = outputs[1], outputs[None]
     assert subset["probe"] != whole["probe"]
     assert {name: value for name, value in subset.items() if name != "probe"} == {
