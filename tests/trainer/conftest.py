@@ -14,7 +14,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from trainer_helpers import run_records  # noqa: E402
 
-# A run small enough to finish in seconds on the toy task.
+# A run small enough to finish in seconds on the toy task. Quarter-width convolutions (depth 8,
+# 256 features, so no projection layer) keep the paper's layer structure at a sixteenth of the cost.
 TINY = {
     "env.time_limit": 40,
     "schedule.total_env_steps": 160,
@@ -25,6 +26,8 @@ TINY = {
     "schedule.sequence_length": 6,
     "schedule.eval_every_env_steps": 40,
     "schedule.checkpoint_every_env_steps": 40,
+    "network.cnn_depth": 8,
+    "network.embedding_size": 256,
     "network.belief_size": 16,
     "network.state_size": 4,
     "network.hidden_size": 16,

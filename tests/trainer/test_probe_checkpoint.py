@@ -276,7 +276,8 @@ def test_the_frame_fit_teaches_a_fresh_encoder_the_toy_position_from_one_frame()
     from conftest import TINY
     from minco_cli.trainer.presets import resolve_config
 
-    config = resolve_config("minco", "toy:reach", 0, dict(TINY))
+    # the paper's encoder width: the tiny one needs more than 40 steps to learn the position
+    config = resolve_config("minco", "toy:reach", 0, {**TINY, "network.cnn_depth": 32, "network.embedding_size": 1024})
     episodes = probes.readout_episodes(config, episodes=8)
     curve = probes.frame_fit(config, episodes, steps=40, every=20, batch_size=64)
     assert [step for step, _ in curve] == [0, 20, 40]
