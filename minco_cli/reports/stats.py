@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import warnings
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
@@ -172,18 +173,37 @@ def normalised_scores_by_suite(groups: Iterable[RunGroup], spec: FinalSpec) -> S
     return {suite: dict(per_label) for suite, per_label in scores.items()}
 
 
+# The bootstrap calls the statistics below thousands of times per table cell, so they are plain
+# numpy: rliable's own (scipy.stats.trim_mean, scipy.stats.mannwhitneyu) spend about a millisecond
+# per call in scipy's argument handling, which made `minco table` take seconds per group.
+# tests/reports/test_reports_stats.py checks both against rliable's functions.
+
+
+def interquartile_mean(scores: np.ndarray) -> float:
+    """rliable's IQM: the mean of all scores with the lowest and highest quarter (rounded down) cut."""
+    ordered = np.sort(scores, axis=None)
+    cut = int(0.25 * ordered.size)
+    return float(ordered[cut : ordered.size - cut].mean())
+
+
+def improvement_probability(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """rliable's P(X > Y) on one task: the Mann-Whitney U of X over Y divided by the number of pairs,
+    i.e. the share of (x, y) pairs with x > y, ties counting one half."""
+    signs = np.sign(scores_x[:, None] - scores_y[None, :])
+    return float((signs.mean() + 1.0) / 2.0)
+
+
 def bootstrap_aggregate(scores_by_task: Sequence[np.ndarray], reps: int, seed: int = 0) -> Aggregate:
     """IQM, median, mean and optimality gap over tasks and runs, with stratified-bootstrap 95% CIs (rliable)."""
-    from rliable import metrics
 
     def aggregates(*per_task: np.ndarray) -> np.ndarray:
-        task_means = np.array([[scores.mean() for scores in per_task]])  # rliable's (runs x tasks) layout
+        task_means = np.array([scores.mean() for scores in per_task])
         return np.array(
             [
-                metrics.aggregate_iqm(np.concatenate(per_task)),
-                metrics.aggregate_median(task_means),
+                interquartile_mean(np.concatenate(per_task)),
+                np.median(task_means),
                 np.mean(task_means),
-                np.mean([metrics.aggregate_optimality_gap(scores) for scores in per_task]),
+                np.mean([1.0 - np.minimum(scores, 1.0).mean() for scores in per_task]),
             ]
         )
 
@@ -206,16 +226,13 @@ def probability_of_improvement(
     better: dict[str, np.ndarray], worse: dict[str, np.ndarray], reps: int, seed: int = 0
 ) -> Interval | None:
     """P(X > Y) on the tasks both ran, with a stratified-bootstrap 95% CI (rliable); None without common tasks."""
-    from rliable import metrics
-
     tasks = sorted(set(better) & set(worse))
     if not tasks:
         return None
 
     def improvement(*arrays: np.ndarray) -> np.ndarray:
-        # rliable's definition, task by task (each a one-column matrix, so seed counts may differ).
         pairs = zip(arrays[: len(tasks)], arrays[len(tasks) :], strict=True)
-        return np.array([np.mean([metrics.probability_of_improvement(x[:, None], y[:, None]) for x, y in pairs])])
+        return np.array([np.mean([improvement_probability(x, y) for x, y in pairs])])
 
     point, bounds = _interval_estimates([better[t] for t in tasks] + [worse[t] for t in tasks], improvement, reps, seed)
     return Interval(float(point[0]), float(bounds[0, 0]), float(bounds[1, 0]))
@@ -234,6 +251,21 @@ def performance_profile(
     return Profile(thresholds, point, bounds[0], bounds[1])
 
 
+@contextmanager
+def _global_numpy_seed(seed: int) -> Iterator[None]:
+    """Seed numpy's global generator for the block, then give the caller's state back.
+
+    rliable 1.2 draws its resamples with ``np.random.choice``, not from the ``random_state`` it is
+    handed, so without this the same table printed different confidence bounds each time.
+    """
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
 def _interval_estimates(
     scores_by_task: Sequence[np.ndarray], statistic: Any, reps: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -243,7 +275,7 @@ def _interval_estimates(
     if not scores_by_task or any(scores.size == 0 for scores in scores_by_task):
         raise ValueError("every task needs at least one score")
     # A list of per-task arrays makes rliable resample each task's runs on their own.
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _global_numpy_seed(seed):
         # arch, under rliable, deprecates the RandomState argument that rliable still passes.
         warnings.simplefilter("ignore", FutureWarning)
         points, intervals = library.get_interval_estimates(

@@ -12,6 +12,8 @@ from minco_cli.reports import load_results
 from minco_cli.reports.stats import (
     Band,
     bootstrap_aggregate,
+    improvement_probability,
+    interquartile_mean,
     max_episode_return,
     mean_curve,
     performance_profile,
@@ -116,3 +118,31 @@ def test_median_optimality_gap_and_probability_of_improvement() -> None:
     assert improvement.point == pytest.approx((1.0 + 0.25) / 2)
     assert improvement.low <= improvement.point <= improvement.high
     assert probability_of_improvement(better, {"c": np.array([0.0])}, reps=200) is None
+
+
+@pytest.mark.parametrize("runs", [1, 2, 3, 5, 8, 13])
+def test_the_numpy_statistics_equal_rliables(runs: int) -> None:
+    from rliable import metrics
+
+    rng = np.random.default_rng(runs)
+    for _ in range(20):
+        # rounded to tenths, so that ties between runs happen (the Mann-Whitney U counts them 1/2)
+        scores_x, scores_y = (np.round(rng.uniform(0, 1, size=(rng.integers(1, runs + 1), 1)), 1) for _ in range(2))
+        assert interquartile_mean(scores_x) == pytest.approx(metrics.aggregate_iqm(scores_x), abs=1e-12)
+        expected = metrics.probability_of_improvement(scores_x, scores_y)
+        assert improvement_probability(scores_x[:, 0], scores_y[:, 0]) == pytest.approx(expected, abs=1e-12)
+        assert improvement_probability(scores_x[:, 0], scores_x[:, 0]) == 0.5
+    pooled = rng.normal(size=(runs, 4))
+    assert interquartile_mean(pooled) == pytest.approx(metrics.aggregate_iqm(pooled), abs=1e-12)
+
+
+def test_the_same_seed_gives_the_same_intervals_and_leaves_numpys_global_state_alone() -> None:
+    scores = _scores(np.random.default_rng(1), 5, 3)
+    first = bootstrap_aggregate(scores, reps=300, seed=0)
+    np.random.seed(123)  # whatever the caller's global generator is doing
+    before = np.random.get_state()[1].copy()
+    again = bootstrap_aggregate(scores, reps=300, seed=0)
+    assert np.array_equal(np.random.get_state()[1], before)
+    assert again == first
+    other = bootstrap_aggregate(scores, reps=300, seed=1)
+    assert (other.iqm.low, other.iqm.high) != (first.iqm.low, first.iqm.high)

@@ -30,6 +30,12 @@ budget:
   checkpoint_every_env_steps: 40
 overrides:
   env.time_limit: 20
+  # small networks (the trainer tests' tiny sizes): these tests are about the runner
+  network.cnn_depth: 8
+  network.embedding_size: 256
+  network.belief_size: 16
+  network.state_size: 4
+  network.hidden_size: 16
 resources: {workers: 1, max_attempts: 1}
 """
 
