@@ -42,7 +42,7 @@ def bench_against(
         contender = result.contender
         same = authors.get(contender.allocator)
         table.add_row(
-            escape("authors' MInCo" if contender.code == "authors" else f"minco {contender.method}"),
+            escape(contender.name),
             contender.allocator,
             "float32" if contender.code == "authors" or contender.precision == "fp32" else contender.precision,
             f"{result.median:.2f}",

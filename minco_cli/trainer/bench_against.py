@@ -59,9 +59,15 @@ class Contender:
     allocator: str = "system"
 
     @property
+    def name(self) -> str:
+        """Whose trainer this is: "authors' MInCo", or this project's preset ("minco preset", "dreamer preset")."""
+        return "authors' MInCo" if self.code == "authors" else f"{self.method} preset"
+
+    @property
     def label(self) -> str:
-        name = "authors' MInCo" if self.code == "authors" else f"minco {self.method} {self.precision}"
-        return f"{name} [{self.allocator}]"
+        """The name with the precision (this project's only) and the allocator: "minco preset bf16 [tcmalloc]"."""
+        precision = "" if self.code == "authors" else f" {self.precision}"
+        return f"{self.name}{precision} [{self.allocator}]"
 
 
 @dataclass

@@ -73,3 +73,9 @@ def test_cli_reports_a_bad_checkout_as_bad_input(tmp_path):
     result = CliRunner().invoke(app, ["bench", "trainer", "--against", str(tmp_path), "--allocator", "system"])
     assert result.exit_code == 2
     assert "not a checkout" in " ".join(result.output.split())
+
+
+def test_labels_name_whose_trainer_and_which_preset():
+    assert Contender("authors", allocator="system").label == "authors' MInCo [system]"
+    assert Contender("minco", "minco", "bf16", "tcmalloc").label == "minco preset bf16 [tcmalloc]"
+    assert Contender("minco", "dreamer").name == "dreamer preset"
