@@ -26,7 +26,7 @@ def test_short_help_works_for_the_app_and_its_commands() -> None:
     assert run.exit_code == 0 and "--dry-run" in run.output
 
 
-def test_help_does_not_import_torch() -> None:
-    code = "import sys, minco_cli.cli; print(sorted(m for m in ('torch', 'ray', 'wandb') if m in sys.modules))"
+def test_help_does_not_import_torch_nor_matplotlib() -> None:
+    code = "import sys, minco_cli.cli; print(sorted(m for m in ('torch', 'ray', 'wandb', 'matplotlib') if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert loaded.stdout.strip() == "[]"

@@ -16,11 +16,11 @@ import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn: it costs a second of `minco --help`
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 DPI = 150
 PANEL_INCHES = (3.4, 2.6)
@@ -109,6 +109,8 @@ def set_panel_title(axis: Axes, text: str, points: float = 9) -> None:
 
 def panel_figure(panels: int, title: str, legend_labels: Sequence[str]) -> tuple[Figure, list[Axes]]:
     """A styled figure with ``panels`` axes (spare grid cells hidden), room for ``legend_labels`` below."""
+    from matplotlib.figure import Figure
+
     rows, columns = panel_grid(panels)
     width, height = figure_inches(panels, legend_labels)
     figure = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
@@ -133,6 +135,8 @@ def style_axes(axis: Axes) -> None:
 
 def steps_axis(axis: Axes) -> None:
     """Environment steps on x, written 250k / 1M."""
+    from matplotlib.ticker import FuncFormatter
+
     axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: format_steps(value)))
     axis.set_xlabel("environment steps", fontsize=9)
 
@@ -167,6 +171,8 @@ def add_legend(figure: Figure, axes: Sequence[Axes]) -> None:
 
 def save_figure(figure: Figure, out_dir: Path, stem: str) -> list[Path]:
     """Write ``<stem>.png`` and ``<stem>.pdf`` (TrueType fonts) under ``out_dir``; return both paths."""
+    import matplotlib
+
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
     # TrueType (Type 42) fonts in PDFs, never Type 3 bitmaps.

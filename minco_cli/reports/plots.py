@@ -16,10 +16,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.axes import Axes
 
 from .figures import (
     PlotOutcome,
@@ -55,6 +54,9 @@ from .stats import (
     normalised_scores_by_suite,
     performance_profile,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 # A line: its label and the group it draws. A panel: its title and its lines.
 Line = tuple[str, RunGroup]

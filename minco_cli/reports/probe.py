@@ -11,14 +11,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 from PIL import Image
 
 from .figures import DPI, PlotOutcome, file_stem, fit_line, save_figure
 from .grouping import GroupKey, RunGroup
 from .load import Run
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # (run directory, number of frames) -> (originals, reconstructions), each uint8 (N, 3, H, W).
 Reconstruct = Callable[[Path, int], tuple[np.ndarray, np.ndarray]]
@@ -57,6 +60,8 @@ def probe_figure_inches(frames: int) -> tuple[float, float]:
 def draw_probe_strip(originals: np.ndarray, reconstructions: np.ndarray, title: str) -> Figure:
     """Top row the original frames, bottom row the reconstructions, one column per time step."""
     check_probe_frames(originals, reconstructions)
+    from matplotlib.figure import Figure
+
     frames = originals.shape[0]
     figure = Figure(figsize=probe_figure_inches(frames), dpi=DPI)
     text, size = fit_line(title, probe_figure_inches(frames)[0] * 0.95, 9)
