@@ -79,20 +79,5 @@ def bench_envs_command(
     env_commands.bench_envs(frames=frames, videos=videos, include_maniskill=maniskill)
 
 
-# commands that train (themselves or through workers, which inherit the environment)
-_TRAINING_COMMANDS = {"train", "run", "ablate", "bench"}
-
-
-def main() -> None:
-    """The ``minco`` console script: training commands restart once with tcmalloc where installed."""
-    import sys
-
-    if len(sys.argv) > 1 and sys.argv[1] in _TRAINING_COMMANDS:
-        from minco_cli.allocator import reexec_with_preferred_allocator
-
-        reexec_with_preferred_allocator()
-    app()
-
-
 if __name__ == "__main__":
-    main()
+    app()  # no allocator restart here: `python -m minco_cli` (or `minco`) makes it

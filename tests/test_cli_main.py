@@ -30,3 +30,32 @@ def test_help_does_not_import_torch_nor_matplotlib() -> None:
     code = "import sys, minco_cli.cli; print(sorted(m for m in ('torch', 'ray', 'wandb', 'matplotlib') if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert loaded.stdout.strip() == "[]"
+
+
+# Runs launch.main() in a fresh interpreter with the restart replaced by a probe that records
+# whether the CLI was already imported when the restart was asked for.
+_LAUNCH_PROBE = """
+import sys
+from minco_cli import allocator
+asked = []
+allocator.reexec_with_preferred_allocator = lambda: asked.append("minco_cli.cli" in sys.modules)
+sys.argv = ["minco", *sys.argv[1:]]
+from minco_cli.launch import main
+try:
+    main()
+except SystemExit:
+    pass
+print("restart asked with the CLI loaded:", asked, file=sys.stderr)
+"""
+
+
+def _launch_probe(*arguments: str) -> str:
+    probe = subprocess.run([sys.executable, "-c", _LAUNCH_PROBE, *arguments], capture_output=True, text=True, timeout=120)
+    assert probe.returncode == 0, probe.stderr
+    return probe.stderr.strip().splitlines()[-1]
+
+
+def test_training_commands_restart_before_the_cli_is_imported_and_others_do_not_restart() -> None:
+    # a restart repeats every import made before it, so it must come first
+    assert _launch_probe("bench", "trainer", "--help") == "restart asked with the CLI loaded: [False]"
+    assert _launch_probe("table", "--help") == "restart asked with the CLI loaded: []"
