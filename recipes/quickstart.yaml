@@ -1,8 +1,8 @@
 # Quickstart: MInCo on the toy reaching task in front of natural video (toy:reach-distracted, the
 # shared clips behind the point and the target, a new frame every step), beside a uniformly random
 # policy (the `random` preset: no training) as the reference row and line. 2 methods x 1 task x 2
-# seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in about 15 minutes, and MInCo's return
-# leaves the random policy's within them. The toy task is this project's, not the paper's: a
+# seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in minutes (see the description), and
+# MInCo's return leaves the random policy's within them. The toy task is this project's, not the paper's: a
 # Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's Development
 # section). `minco run` (no argument) runs this recipe.
 name: quickstart
@@ -18,7 +18,7 @@ videos:
   relative_to: repo
 # Reduced budget and sizes: everything that sets how long a job takes is in this block.
 budget:
-  total_env_steps: 12000
+  total_env_steps: 14000
   prefill_env_steps: 2000
   train_every_env_steps: 50
   train_steps: 5
@@ -30,7 +30,11 @@ budget:
 # What else differs from the MInCo preset, as in `make learning-check-minco`:
 overrides:
   env.time_limit: 100                  # 50 agent steps per episode
-  network.cnn_depth: 16                # half-width convolutions
+  # quarter-width convolutions, half-width MLPs and GRU: a gradient step costs less than half of
+  # one with half-width convolutions and the paper's MLPs, which learned in 12,000 steps; this takes 14,000
+  network.cnn_depth: 8
+  network.hidden_size: 100
+  network.belief_size: 100
   behavior.action_entropy_scale: 0.01  # the paper's 3e-4 lets the actor saturate before the model is any good
   # the paper's KL schedule keeps beta near 1e-4 over so short a run: compressed, beta = min(10^(8e-4 t - 4), 0.1)
   kl.a: 8.0e-4
