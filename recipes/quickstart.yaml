@@ -6,7 +6,7 @@
 # Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's Development
 # section). `minco run` (no argument) runs this recipe.
 name: quickstart
-description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget (12 min on 2 cores of a Xeon, 40 on a first-generation Zen)
+description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget and network (27 min on 2 cores of a first-generation Zen)
 methods: [minco, random]
 tasks: [toy:reach-distracted]
 seeds: [0, 1]
@@ -27,11 +27,11 @@ budget:
   eval_every_env_steps: 2000
   eval_episodes: 5
   checkpoint_every_env_steps: 4000
-# What else differs from the MInCo preset, as in `make learning-check-minco`:
+# What else differs from the MInCo preset (the entropy bonus and KL schedule as in `make learning-check-minco`):
 overrides:
   env.time_limit: 100                  # 50 agent steps per episode
-  # quarter-width convolutions, half-width MLPs and GRU: a gradient step costs less than half of
-  # one with half-width convolutions and the paper's MLPs, which learned in 12,000 steps; this takes 14,000
+  # quarter-width convolutions, half-width MLPs and GRU: a gradient step costs about two thirds of
+  # one with half-width convolutions and the paper's MLPs, and learning takes 14,000 steps instead of 12,000
   network.cnn_depth: 8
   network.hidden_size: 100
   network.belief_size: 100
