@@ -2,9 +2,9 @@
 # shared clips behind the point and the target, a new frame every step), beside a uniformly random
 # policy (the `random` preset: no training) as the reference row and line. 2 methods x 1 task x 2
 # seeds = 4 jobs; with 2 workers on 2 CPU cores they finish in minutes (see the description), and
-# MInCo's return leaves the random policy's within them. The toy task is this project's, not the paper's: a
-# Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's Development
-# section). `minco run` (no argument) runs this recipe.
+# MInCo's return leaves the random policy's within them. The toy task is this project's, not the
+# paper's: a Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's
+# Development section). `minco run` (no argument) runs this recipe.
 name: quickstart
 description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget and network (27 min on 2 cores of a first-generation Zen)
 methods: [minco, random]
