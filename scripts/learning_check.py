@@ -31,11 +31,10 @@ from typing import Any
 import numpy as np
 
 from minco_cli.allocator import active_allocator, reexec_with_preferred_allocator
-from minco_cli.commands.train import parse_assignments
+from minco_cli.commands.train import parse_assignments, train_with_progress
 from minco_cli.envs import make_env
 from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import resolve_config
-from minco_cli.trainer.run import train
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -196,7 +195,10 @@ def main() -> int:
     start = time.monotonic()
     random_returns = random_policy_returns(config, 20, args.seed)
     random_minutes = (time.monotonic() - start) / 60
-    summary = train(config, run_dir)
+    # printed now, not only at the end: the dmc check trains for up to 40 minutes after this
+    print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes, "
+          f"{random_minutes:.1f} min); training in {run_dir}", flush=True)
+    summary = train_with_progress(config, run_dir, log_every_s=60.0)
     assert summary is not None  # no stop_at_env_step: train returns only when the run is done
     minutes = (time.monotonic() - start) / 60
     evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if '"kind": "eval"' in line]

@@ -57,3 +57,23 @@ def test_each_check_resolves_for_its_method(name: str) -> None:
     config = resolve_config(check.method, check.task, 0, check.overrides)
     assert config.method == check.method
     assert config.schedule.total_env_steps == check.overrides["schedule.total_env_steps"]
+
+
+def test_the_random_return_is_printed_before_training_and_a_miss_exits_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The dmc check trains for up to 40 minutes: its baseline must be on screen before that."""
+    printed_before_training: list[str] = []
+
+    def fake_training(config: RunConfig, run_dir: Path, log_every_s: float) -> dict[str, Any]:
+        printed_before_training.append(capsys.readouterr().out)
+        (run_dir / "metrics.jsonl").write_text('{"kind": "eval", "env_step": 0, "eval_return": 40.0, "eval_returns": [40.0]}\n')
+        return {"env_steps": 0}
+
+    monkeypatch.setattr(learning_check, "reexec_with_preferred_allocator", lambda: None)
+    monkeypatch.setattr(learning_check, "random_policy_returns", lambda config, episodes, seed: [40.0, 42.0] * 10)
+    monkeypatch.setattr(learning_check, "train_with_progress", fake_training)
+    monkeypatch.setattr(sys, "argv", ["learning_check.py", "--check", "toy", "--run-dir", str(tmp_path)])
+    assert learning_check.main() == 1  # 40.0 is not above 41 + 10
+    assert printed_before_training[0].startswith("random policy return: 41.0 +- 1.0 (20 episodes")
+    assert "NOT LEARNED: not above 51.0" in capsys.readouterr().out

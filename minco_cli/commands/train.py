@@ -91,7 +91,7 @@ def train_command(
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tracked(job, tracking, directory):
-            summary = _train_with_progress(config, directory, log_every)
+            summary = train_with_progress(config, directory, log_every)
     except (ConfigError, TrainingError) as error:
         # the directory must not pass for a run: the reports skip it, a retry removes the mark and resumes
         write_failed_summary(directory, job.config, error)
@@ -99,7 +99,7 @@ def train_command(
     console.print_json(json.dumps(summary))
 
 
-def _train_with_progress(config: RunConfig, run_dir: Path, log_every_s: float) -> dict[str, Any] | None:
+def train_with_progress(config: RunConfig, run_dir: Path, log_every_s: float) -> dict[str, Any] | None:
     """Train with a progress bar on a terminal, else a plain progress line every ``log_every_s`` seconds."""
     from minco_cli.trainer.run import train  # imports torch
 
