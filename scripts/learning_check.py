@@ -2,7 +2,7 @@
 
 Two checks (``--check``):
 
-- ``toy`` (``make learning-check``, about 7 minutes on 2 CPU cores): the toy pixel task
+- ``toy`` (``make learning-check``, 7 to 24 minutes on 2 CPU cores, by CPU): the toy pixel task
   ``toy:reach`` with a reduced network and budget; ``--method NAME`` adds that method's own
   reductions from ``TOY_METHOD_OVERRIDES``.
 - ``dmc`` (``make learning-check-dmc``, at most 45 minutes on 2 CPU cores): MInCo on Distracted
