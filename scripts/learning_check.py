@@ -195,9 +195,9 @@ def main() -> int:
     start = time.monotonic()
     random_returns = random_policy_returns(config, 20, args.seed)
     random_minutes = (time.monotonic() - start) / 60
+    random_return = f"{np.mean(random_returns):.1f} +- {np.std(random_returns):.1f}"
     # printed now, not only at the end: the dmc check trains for up to 40 minutes after this
-    print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes, "
-          f"{random_minutes:.1f} min); training in {run_dir}", flush=True)
+    print(f"random policy return: {random_return} (20 episodes, {random_minutes:.1f} min); training in {run_dir}", flush=True)
     summary = train_with_progress(config, run_dir, log_every_s=60.0)
     assert summary is not None  # no stop_at_env_step: train returns only when the run is done
     minutes = (time.monotonic() - start) / 60
@@ -209,7 +209,7 @@ def main() -> int:
     print(f"{method} on {config.env.task}, {summary['env_steps']} env steps{stopped}, {minutes:.1f} min "
           f"({random_minutes:.1f} of them for the random policy's episodes), allocator {active_allocator()}")
     print("eval return by env step: " + ", ".join(f"{r['env_step']}: {r['eval_return']:.1f}" for r in evals))
-    print(f"random policy return: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f} (20 episodes)")
+    print(f"random policy return: {random_return} (20 episodes)")
     print(f"trained agent return:  {np.mean(final):.1f} +- {np.std(final):.1f} "
           f"(last {check.final_evaluations} evaluation(s), {len(final)} episodes)")
     learned = float(np.mean(final)) > threshold
