@@ -1,4 +1,4 @@
-"""The top-level ``minco`` command: version, short help, and a ``--help`` that does not load torch."""
+"""The top-level ``minco`` command: version, short help, and a ``--help`` and a dry run that do not load torch."""
 
 from __future__ import annotations
 
@@ -30,6 +30,18 @@ def test_help_does_not_import_torch_nor_matplotlib() -> None:
     code = "import sys, minco_cli.cli; print(sorted(m for m in ('torch', 'ray', 'wandb', 'matplotlib') if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert loaded.stdout.strip() == "[]"
+
+
+def test_a_dry_run_of_a_dmc_recipe_does_not_import_torch(tmp_path) -> None:
+    # The dry run checks task names and env options in the suites' modules; torch there would cost
+    # seconds of import (only the model reads state frames back)
+    code = (
+        "import sys; from typer.testing import CliRunner; from minco_cli.cli import app; "
+        f"outcome = CliRunner().invoke(app, ['run', 'standard_dmc', '--dry-run', '--results', {str(tmp_path)!r}]); "
+        "print(outcome.exit_code, 'minco_cli.envs.dmc' in sys.modules, 'torch' in sys.modules)"
+    )
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert loaded.stdout.split()[-3:] == ["0", "True", "False"]
 
 
 # Runs launch.main() in a fresh interpreter with the restart replaced by a probe that records

@@ -16,8 +16,12 @@ shift augmentation (at most 1.6 pixels at 64 x 64) at its centre, where it is re
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
+
+if TYPE_CHECKING:  # the environments write these frames without torch; only the model reads them
+    import torch
 
 GRID = 8  # cells per side: at most GRID * GRID values
 SYMLOG_RANGE = 8.0  # |symlog(v)| <= 8, i.e. |v| up to about 2,980; precision 2.4e-4 near 0
@@ -57,8 +61,8 @@ def encode_state(values: np.ndarray, image_size: int) -> np.ndarray:
 def decode_state(images: torch.Tensor) -> torch.Tensor:
     """Frames (..., 3, H, W) scaled to [-1, 1] (as the world model sees them) -> (..., capacity()) values."""
     size = cell_size(images.shape[-1])
-    centres = torch.arange(GRID, device=images.device) * size + size // 2
+    centres = [cell * size + size // 2 for cell in range(GRID)]
     pixels = ((images[..., :2, :, :][..., centres, :][..., centres] + 1.0) * 127.5).round()
     codes = pixels[..., 0, :, :] * 256 + pixels[..., 1, :, :]
     symlog = codes.flatten(-2) / _LEVELS * (2 * SYMLOG_RANGE) - SYMLOG_RANGE
-    return torch.sign(symlog) * torch.expm1(symlog.abs())
+    return symlog.sign() * symlog.abs().expm1()
