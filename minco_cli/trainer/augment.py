@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch.nn import functional as F
 
@@ -14,23 +16,39 @@ def random_shift(images: torch.Tensor, max_shift: float, shift_per: str) -> torc
     ``shift_per="sequence"``: one offset per sequence, the same at every time step (the paper);
     ``shift_per="timestep"``: one offset per time step, shared by all sequences (the authors' code,
     whose time-major batch is reshaped as if it were batch-major).
+
+    Each translation is the one ``F.grid_sample`` makes from a translation grid (bilinear,
+    ``padding_mode="border"``, ``align_corners=False``; the authors'), computed as replicate padding,
+    a whole-pixel crop and two linear interpolations: the same values to float rounding, about five
+    times faster on a CPU. The offsets are drawn on the CPU, so reading them costs no device sync.
     """
-    steps, batch = images.shape[:2]
-    if shift_per == "sequence":
-        offsets = _uniform((1, batch, 2), max_shift, images).expand(steps, batch, 2)
-    elif shift_per == "timestep":
-        offsets = _uniform((steps, 1, 2), max_shift, images).expand(steps, batch, 2)
-    else:
+    if shift_per not in ("sequence", "timestep"):
         raise ValueError(f"augmentation.shift_per must be 'sequence' or 'timestep', got {shift_per!r}")
-    flat = images.reshape(steps * batch, *images.shape[2:])
-    theta = torch.zeros(steps * batch, 2, 3, dtype=images.dtype, device=images.device)
-    theta[:, 0, 0] = 1.0
-    theta[:, 1, 1] = 1.0
-    theta[:, :, 2] = offsets.reshape(-1, 2)
-    grid = F.affine_grid(theta, list(flat.shape), align_corners=False)
-    shifted = F.grid_sample(flat, grid, mode="bilinear", padding_mode="border", align_corners=False)
-    return shifted.reshape(images.shape)
+    by_sequence = shift_per == "sequence"
+    steps, batch = images.shape[:2]
+    height, width = images.shape[-2:]
+    offsets = (torch.rand(batch if by_sequence else steps, 2) * 2.0 - 1.0) * max_shift
+    pixel_shifts = offsets * torch.tensor([width / 2, height / 2])  # (x, y) in pixels
+    margin = math.floor(pixel_shifts.abs().max().item()) + 1  # room for the crop and its next pixel
+    padded = F.pad(images.flatten(0, 1), (margin,) * 4, mode="replicate").unflatten(0, (steps, batch))
+    shifted = torch.empty_like(images)
+    for group, (shift_x, shift_y) in enumerate(pixel_shifts.tolist()):
+        index = (slice(None), group) if by_sequence else (group,)
+        _translate(padded[index], shift_x, shift_y, margin, out=shifted[index])
+    return shifted
 
 
-def _uniform(shape: tuple[int, ...], bound: float, like: torch.Tensor) -> torch.Tensor:
-    return (torch.rand(shape, dtype=like.dtype, device=like.device) * 2.0 - 1.0) * bound
+def _translate(padded: torch.Tensor, shift_x: float, shift_y: float, margin: int, out: torch.Tensor) -> None:
+    """``out[..., y, x]``: the image inside ``padded`` (replicated ``margin`` pixels past each edge)
+    sampled bilinearly at (x + shift_x, y + shift_y). Past an edge both neighbours are the edge's
+    pixel, which is what clamping the coordinate to the image (border padding) gives."""
+    height, width = out.shape[-2:]
+    whole_x, whole_y = math.floor(shift_x), math.floor(shift_y)
+    left, top = margin + whole_x, margin + whole_y
+
+    def crop(down: int, right: int) -> torch.Tensor:
+        return padded[..., top + down : top + down + height, left + right : left + right + width]
+
+    upper = torch.lerp(crop(0, 0), crop(0, 1), shift_x - whole_x)
+    lower = torch.lerp(crop(1, 0), crop(1, 1), shift_x - whole_x)
+    torch.lerp(upper, lower, shift_y - whole_y, out=out)
