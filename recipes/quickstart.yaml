@@ -6,7 +6,7 @@
 # paper's: a Distracted DMC task takes far longer than minutes to learn on a CPU (see the README's
 # Development section). `minco run` (no argument) runs this recipe.
 name: quickstart
-description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget and network (27 min on 2 cores of a first-generation Zen)
+description: MInCo vs a random policy on the toy reaching task in front of natural video, reduced budget and network (20 to 27 min on 2 cores of a first-generation Zen)
 methods: [minco, random]
 tasks: [toy:reach-distracted]
 seeds: [0, 1]
