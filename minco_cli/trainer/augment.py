@@ -19,8 +19,9 @@ def random_shift(images: torch.Tensor, max_shift: float, shift_per: str) -> torc
 
     Each translation is the one ``F.grid_sample`` makes from a translation grid (bilinear,
     ``padding_mode="border"``, ``align_corners=False``; the authors'), computed as replicate padding,
-    a whole-pixel crop and two linear interpolations: the same values to float rounding, about five
-    times faster on a CPU. The offsets are drawn on the CPU, so reading them costs no device sync.
+    a whole-pixel crop and two linear interpolations: the same values to float rounding, 2.5 to 4
+    times faster on a CPU (``docs/benchmarks.md``). The offsets are drawn from the CPU's generator
+    (on a GPU too), so reading them costs no device sync.
     """
     if shift_per not in ("sequence", "timestep"):
         raise ValueError(f"augmentation.shift_per must be 'sequence' or 'timestep', got {shift_per!r}")
