@@ -48,6 +48,9 @@ def bench_loop_command(
     ] = ["16x32", "50x50"],
     replay_rows: Annotated[int, typer.Option(min=1, help="rows of the replay that batches are sampled from")] = 5_000,
     threads: Annotated[int | None, typer.Option(min=1, help="torch threads (default: torch's)")] = None,
+    prefetch_steps: Annotated[
+        int, typer.Option(min=1, help="gradient steps per round when timing replay.prefetch (4 rounds each way)")
+    ] = 3,
 ) -> None:
     """Milliseconds per agent step in policy, physics, render and replay write, and what an asynchronous loop could hide."""
     from minco_cli.trainer.bench_loop import loop_cases, time_loop  # imports torch
@@ -64,12 +67,20 @@ def bench_loop_command(
             batches=[parse_batch(batch) for batch in batches],
             replay_rows=replay_rows,
             threads=threads,
+            prefetch_steps=prefetch_steps,
         )
     except (CommandLineError, UnknownTaskError, EnvOptionError, VideoSourceError, ConfigError, ValueError) as error:
         Console(stderr=True).print(f"[red]error:[/red] {escape(str(error))}", highlight=False)
         raise typer.Exit(2) from None
     console.print(loop_table(report, method))
     console.print(async_table(report))
+    prefetch = report.prefetch
+    console.print(
+        f"replay.prefetch, measured: {prefetch.seconds_in_turn:.3f} s per sample + gradient step at {prefetch.batch_size} x "
+        f"{prefetch.sequence_length} with each batch sampled in turn, {prefetch.seconds_ahead:.3f} s with the next one "
+        f"sampled ahead ({prefetch.speedup:.3f}x; median of {prefetch.rounds} rounds of {prefetch.steps_per_round} steps each way, taking turns)",
+        highlight=False,
+    )
     console.print(
         f"{os.cpu_count()} CPU cores, {report.threads} torch threads: overlapping work only pays where a core would "
         "otherwise idle, and at most the share shown.",

@@ -2,8 +2,8 @@
 
 Two runs of one method on one task are samples of the same experiment only when their fully
 resolved configs agree in every key except the seed and the keys that cannot change results:
-where files are (video paths), how the run is executed (device, CPU threads, replay storage,
-checkpoint cadence) and what is logged (diagnostics, logging/tracking sections). Everything else,
+where files are (video paths), how the run is executed (device, CPU threads, replay storage and
+prefetching, what is kept on disk, checkpoint cadence) and what is logged (diagnostics, logging/tracking sections). Everything else,
 budget and episode length included, is a *setting*; runs that differ in one are reported apart.
 """
 
@@ -23,6 +23,8 @@ NON_RESULT_KEYS = (
     "env.videos",
     "env.eval_videos",
     "replay.storage",
+    "replay.prefetch",
+    "replay.keep",
     "schedule.checkpoint_every_env_steps",
 )
 NON_RESULT_PREFIXES = ("diagnostics.", "logging.", "tracking.", "wandb.")

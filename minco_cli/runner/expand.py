@@ -79,7 +79,7 @@ def canonical_json(value: Any) -> str:
 
 def hash_view(config: Mapping[str, Any]) -> dict[str, Any]:
     """``config`` as hashed: video paths relative to the repository root, so checkouts agree, and
-    without the settings that only decide what stays on disk (``UNHASHED_SETTINGS``)."""
+    without the settings that only decide what stays on disk or how batches are fetched (``UNHASHED_SETTINGS``)."""
     view = json.loads(canonical_json(config))
     for key in UNHASHED_SETTINGS:
         section, leaf = key.split(".")

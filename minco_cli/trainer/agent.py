@@ -66,7 +66,12 @@ class Agent(nn.Module):
         self.adversary_optimizer = adam(adversaries, config.world.reward_adversary_lr, optim.adam_eps) if adversaries else None
 
     def batch_to_device(self, arrays: dict[str, np.ndarray]) -> Batch:
-        return Batch(**{name: torch.as_tensor(value, device=self.device) for name, value in arrays.items()})
+        """The sampled arrays as tensors on the agent's device: on a CPU without a copy; to CUDA
+        through page-locked memory, asynchronously (the copy is queued on the current stream, ahead
+        of the kernels that read it)."""
+        if self.device.type != "cuda":
+            return Batch(**{name: torch.as_tensor(value) for name, value in arrays.items()})
+        return Batch(**{name: torch.from_numpy(value).pin_memory().to(self.device, non_blocking=True) for name, value in arrays.items()})
 
     def train_step(self, batch: Batch, agent_step: int, diagnose: bool = False, train_actor: bool = True) -> dict[str, float]:
         """One world-model update, then one actor and one value update; returns scalar metrics.

@@ -19,12 +19,15 @@ are not timed. Cases run interleaved in chunks, so the machine's load hits all a
 
 The same run measures the two candidates for an asynchronous loop: sampling the next replay batch
 (``sample`` + ``batch_to_device``) next to a gradient step, and an evaluation episode next to a
-training round of the config's cadence.
+training round of the config's cadence. It then times gradient steps on freshly sampled batches
+both ways, each batch sampled in turn and one step ahead in a worker thread (``replay.prefetch``),
+taking turns round by round.
 """
 
 from __future__ import annotations
 
 import functools
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +44,7 @@ from minco_cli.envs import ActionRepeat, PixelEnv, make_env, parse_task_id
 from .agent import Agent, PolicyState
 from .bench import timed_seconds
 from .config import RunConfig, ScheduleConfig
+from .prefetch import round_batches
 from .presets import resolve_config
 from .replay import SequenceReplay
 from .run import resolve_device
@@ -51,6 +55,7 @@ DEFAULT_BATCHES = ((16, 32), (50, 50))
 MUJOCO_SUITES = ("dmc", "dmc_distracted")
 CHUNK_STEPS = 10  # agent steps a case runs before the next case takes its turn
 SAMPLE_REPEATS = 5
+PREFETCH_ROUNDS = 4  # rounds each way, taking turns, the one that goes first swapping every round
 
 Result = TypeVar("Result")
 
@@ -189,11 +194,28 @@ class SamplingTiming:
 
 
 @dataclass(frozen=True)
+class PrefetchTiming:
+    """Seconds per (sample + gradient step), each batch sampled in turn or one step ahead (``replay.prefetch``)."""
+
+    batch_size: int
+    sequence_length: int
+    rounds: int
+    steps_per_round: int
+    seconds_in_turn: float  # median over rounds
+    seconds_ahead: float
+
+    @property
+    def speedup(self) -> float:
+        return self.seconds_in_turn / self.seconds_ahead
+
+
+@dataclass(frozen=True)
 class LoopReport:
     """Everything ``minco bench loop`` measured in one run."""
 
     loops: list[LoopTiming]
     sampling: list[SamplingTiming]
+    prefetch: PrefetchTiming
     threads: int
     device: str
     replay_rows: int
@@ -289,6 +311,27 @@ def time_sampling(
     ]
 
 
+def time_prefetch(
+    agent: Agent, replay: SequenceReplay, batch_size: int, length: int, steps: int, rng: np.random.Generator
+) -> PrefetchTiming:
+    """Rounds of ``steps`` gradient steps on sampled batches, sampled in turn and one step ahead taking
+    turns, the first of each pair swapping every round (after one warm-up step)."""
+
+    def sample() -> Any:
+        return agent.batch_to_device(replay.sample(batch_size, length, rng))
+
+    def train_round(ahead: bool) -> None:
+        for batch in round_batches(sample, steps, lambda: False, ahead):
+            agent.train_step(batch, agent_step=0)
+
+    agent.train_step(sample(), agent_step=0)
+    seconds: dict[bool, list[float]] = {False: [], True: []}
+    for round_index in range(PREFETCH_ROUNDS):
+        for ahead in (False, True) if round_index % 2 == 0 else (True, False):
+            seconds[ahead].append(timed_seconds(functools.partial(train_round, ahead), agent.device) / steps)
+    return PrefetchTiming(batch_size, length, PREFETCH_ROUNDS, steps, statistics.median(seconds[False]), statistics.median(seconds[True]))
+
+
 def time_loop(
     cases: Sequence[BenchCase],
     *,
@@ -299,12 +342,14 @@ def time_loop(
     batches: Sequence[tuple[int, int]] = DEFAULT_BATCHES,
     replay_rows: int = 5_000,
     threads: int | None = None,
+    prefetch_steps: int = 3,
 ) -> LoopReport:
     """Time ``steps`` agent steps of each case (interleaved, after a warm-up) and the asynchronous-loop candidates.
 
     Every case runs ``method``'s preset on its task with ``overrides`` (``env.options`` and
-    ``env.videos`` come from the case). Sampling is timed on a memmap replay of ``replay_rows``
-    random rows, with the first case's agent.
+    ``env.videos`` come from the case). Sampling and prefetching (rounds of ``prefetch_steps``
+    gradient steps at the first batch) are timed on a memmap replay of ``replay_rows`` random rows,
+    with the first case's agent.
     """
     if threads:
         torch.set_num_threads(threads)
@@ -332,8 +377,12 @@ def time_loop(
                 replay_rows, first.env.observation_shape, first.env.action_dim,
                 first.config.env.time_limit // first.config.env.action_repeat + 1, Path(scratch) / "sampling",
             )
-            sampling = time_sampling(first.agent, replay, batches, np.random.default_rng(0))
-            return LoopReport([loop.timing() for loop in loops], sampling, torch.get_num_threads(), str(first.agent.device), replay_rows)
+            rng = np.random.default_rng(0)
+            sampling = time_sampling(first.agent, replay, batches, rng)
+            prefetch = time_prefetch(first.agent, replay, *batches[0], prefetch_steps, rng)
+            return LoopReport(
+                [loop.timing() for loop in loops], sampling, prefetch, torch.get_num_threads(), str(first.agent.device), replay_rows
+            )
         finally:
             for loop in loops:
                 loop.close()

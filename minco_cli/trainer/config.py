@@ -223,6 +223,11 @@ class ReplayConfig(_Section):
     storage: Literal["memmap", "memory"] = Field(
         "memmap", description="memmap: file-backed arrays in the run directory; memory: RAM, saved whole at checkpoints"
     )
+    prefetch: Literal["auto", "on", "off"] = Field(
+        "auto", description="gather the next batch and copy it to the device in a background thread while the "
+        "current gradient step runs: the same batches in the same order; auto: on with CUDA, off on a CPU (where "
+        "a step takes seconds and sampling milliseconds: docs/benchmarks.md)",
+    )
     keep: Literal["always", "until_done", "never"] = Field(
         "until_done", description="the replay/ directory after a session: always kept; until_done: deleted when the "
         "run is done (checkpoints kept); never: also deleted (with the checkpoint) when a run stops early, "
@@ -242,11 +247,13 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "loss.embedding_prediction": False,
     "network.encoder": "conv",
     "schedule.wall_clock_budget_minutes": None,
+    "replay.prefetch": "auto",
 }
 
-# Settings that decide what stays on disk, not what is learned: a job's hash leaves them out, so
-# changing one never trains a finished run again, and a run resumes under a new value.
-UNHASHED_SETTINGS = ("replay.keep",)
+# Settings that decide what stays on disk or how batches reach the device, not what is learned: a
+# job's hash leaves them out, so changing one never trains a finished run again, and a run resumes
+# under a new value.
+UNHASHED_SETTINGS = ("replay.keep", "replay.prefetch")
 # Settings that decide how fast a run goes, not what it learns: a run resumes under a new value (a
 # run started on 2 threads may go on with 8), and ``config.json`` then records the new one.
 EXECUTION_SETTINGS = ("threads",)

@@ -15,6 +15,7 @@ meets the same episodes as an uninterrupted one.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Callable
@@ -31,8 +32,10 @@ from minco_cli.envs import make_env
 from .agent import Agent, PolicyState
 from .config import EXECUTION_SETTINGS, UNHASHED_SETTINGS, ConfigError, RunConfig, config_from_dict, total_frames
 from .errors import TrainingError
+from .prefetch import prefetch_enabled, round_batches
 from .replay import SequenceReplay
 from .retention import release_after_session
+from .world_model import Batch
 
 __all__ = ["TrainingError", "derive_seed", "load_run_config", "resolve_device", "train"]
 
@@ -80,6 +83,7 @@ class _Run:
         self.eval_env = make_env(config.env, seed=config.seed, mode="eval")
         self.action_dim = self.env.action_dim
         self.agent = Agent(config, self.action_dim, self.device)
+        self.prefetch = prefetch_enabled(config.replay.prefetch, self.device)
         self.random_policy = config.behavior.policy == "uniform_random"
         capacity = config.replay.capacity or total_frames(config)
         self.replay = SequenceReplay(
@@ -244,18 +248,20 @@ class _Run:
         totals: dict[str, float] = {}
         cosines: list[float] = []
         done_steps = 0
-        for step in range(steps):
-            if self.out_of_time():
-                break
-            arrays = self.replay.sample(schedule.batch_size, schedule.sequence_length, self.rng)
-            diagnose = diagnose_every > 0 and step % diagnose_every == 0
-            metrics = self.agent.train_step(self.agent.batch_to_device(arrays), self.loop.agent_step, diagnose, train_actor)
-            cosine = metrics.pop("grad_cosine", None)
-            if cosine is not None:
-                cosines.append(cosine)
-            for name, value in metrics.items():
-                totals[name] = totals.get(name, 0.0) + value
-            done_steps += 1
+
+        def next_batch() -> Batch:
+            return self.agent.batch_to_device(self.replay.sample(schedule.batch_size, schedule.sequence_length, self.rng))
+
+        with contextlib.closing(round_batches(next_batch, steps, self.out_of_time, self.prefetch)) as batches:
+            for step, batch in enumerate(batches):
+                diagnose = diagnose_every > 0 and step % diagnose_every == 0
+                metrics = self.agent.train_step(batch, self.loop.agent_step, diagnose, train_actor)
+                cosine = metrics.pop("grad_cosine", None)
+                if cosine is not None:
+                    cosines.append(cosine)
+                for name, value in metrics.items():
+                    totals[name] = totals.get(name, 0.0) + value
+                done_steps += 1
         if not done_steps:
             return
         averages: dict[str, Any] = {name: value / done_steps for name, value in totals.items()}

@@ -62,6 +62,17 @@ def test_mixed_settings_are_split_into_variants_with_their_own_seed_counts(tmp_p
     assert any("runs differ in network.cnn_depth, schedule.batch_size" in note for note in main.notes)
 
 
+def test_runs_that_differ_only_in_how_they_were_executed_pool_into_one_cell(tmp_path: Path) -> None:
+    execution = [
+        {"device": "cuda", "threads": 8, "replay.prefetch": "on", "replay.keep": "always", "replay.storage": "memory"},
+        {"device": "cpu", "threads": 2, "replay.prefetch": "off", "replay.keep": "never", "replay.storage": "memmap"},
+    ]
+    for seed, (final, settings) in enumerate(zip([10.0, 20.0], execution)):
+        write_runs(tmp_path, [FakeRun("minco", TASK, seed, [final], settings=settings)])
+    cell = _row(_table(table_report(tmp_path, bootstrap_reps=TEST_REPS).tables, "main-dmc"), "cartpole-swingup")["minco"]
+    assert isinstance(cell, StatCell) and (cell.seeds, cell.mean) == (2, 15.0)
+
+
 def test_fabricated_small_recipe_settings_are_in_the_config(tmp_path: Path) -> None:
     # The split above rests on these keys reaching config.json (defaults of the fabricator otherwise).
     write_runs(tmp_path, constant_runs("minco", TASK, [1], settings=SMALL))

@@ -36,6 +36,9 @@ def test_parts_are_measured_and_sum_to_the_total(tiny_overrides):
     assert loop.eval_seconds_per_round() == pytest.approx(20 * acting / 30 / 2)
     assert 0 < loop.eval_share(measured.seconds_per_gradient_step) < 1
     assert 0 < loop.render_share(measured.seconds_per_gradient_step) < 1
+    prefetch = report.prefetch
+    assert (prefetch.batch_size, prefetch.sequence_length, prefetch.rounds, prefetch.steps_per_round) == (3, 6, 4, 3)
+    assert prefetch.seconds_in_turn > 0 and prefetch.seconds_ahead > 0
 
 
 def test_timed_suite_changes_no_observation_or_reward():
@@ -66,7 +69,8 @@ def test_cli_prints_both_tables(tiny_overrides):
     args = ["bench", "loop", "--task", "reach", "--steps", "12", "--batch", "3x6", "--replay-rows", "40", *assignments]
     result = CliRunner(env={"COLUMNS": "400"}).invoke(app, args)  # no wrapping of the table
     assert result.exit_code == 0, result.output
-    for text in ("policy", "physics", "render", "replay write", "agent steps/s", "toy:reach", "next batch 3 x 6", "eval in a second process"):
+    for text in ("policy", "physics", "render", "replay write", "agent steps/s", "toy:reach", "next batch 3 x 6", "eval in a second process",
+                 "replay.prefetch, measured"):
         assert text in result.output
 
 

@@ -1,15 +1,18 @@
 """The run API end to end on the toy task: outputs, determinism, crash and resume."""
 
 import json
+import threading
 from types import SimpleNamespace
 
 import pytest
 import torch
 
+from minco_cli.runner.expand import config_hash
 from minco_cli.trainer import losses
 from minco_cli.trainer.agent import Agent
 from minco_cli.trainer.config import ConfigError, config_from_dict
 from minco_cli.trainer.errors import TrainingError
+from minco_cli.trainer.replay import SequenceReplay
 from minco_cli.trainer.presets import resolve_config
 from minco_cli.trainer import run as run_module
 from minco_cli.trainer.run import train
@@ -87,6 +90,32 @@ def test_a_run_resumes_under_another_thread_count_and_records_it(tiny_config, tm
     assert json.loads((tmp_path / "config.json").read_text())["threads"] == 1
 
 
+def test_prefetched_batches_train_the_same_run_which_resumes_under_either_setting(tiny_config, tmp_path, killed_and_resumed, monkeypatch):
+    sampling_threads: set[str] = set()
+    original_sample = SequenceReplay.sample
+
+    def recording_sample(self, *args, **kwargs):
+        sampling_threads.add(threading.current_thread().name)
+        return original_sample(self, *args, **kwargs)
+
+    monkeypatch.setattr(SequenceReplay, "sample", recording_sample)
+    train(tiny_config("minco", **{"replay.prefetch": "off"}), tmp_path / "off")
+    assert sampling_threads == {threading.current_thread().name}
+    reference = run_records(tmp_path / "off")
+
+    sampling_threads.clear()
+    on = tiny_config("minco", **{"replay.prefetch": "on"})
+    assert killed_and_resumed(on, tmp_path / "on") == reference
+    assert any(name.startswith("minco-prefetch") for name in sampling_threads)
+
+    train(tiny_config("minco", **{"replay.prefetch": "off"}), tmp_path / "switched", stop_at_env_step=40)
+    train(on, tmp_path / "switched")
+    assert run_records(tmp_path / "switched") == reference
+    assert json.loads((tmp_path / "switched" / "config.json").read_text())["replay"]["prefetch"] == "on"
+    assert "prefetch" not in tiny_config("minco").to_dict()["replay"]  # auto, the default, stays out of config.json
+    assert config_hash(on.to_dict()) == config_hash(tiny_config("minco").to_dict())  # so a job is not trained again
+
+
 def test_a_warmup_step_trains_model_and_value_but_not_the_actor(tiny_config, make_batch):
     config = tiny_config("minco")
     agent = Agent(config, 2, torch.device("cpu"))
@@ -159,8 +188,9 @@ def minute_per_gradient_step(monkeypatch):
     return clock
 
 
-def test_a_wall_clock_budget_ends_training_evaluates_once_more_and_counts_time_over_resumes(tiny_config, tmp_path, minute_per_gradient_step):
-    config = tiny_config("minco", **{"schedule.wall_clock_budget_minutes": 4.5})
+@pytest.mark.parametrize("prefetch", ["off", "on"])
+def test_a_wall_clock_budget_ends_training_evaluates_once_more_and_counts_time_over_resumes(tiny_config, tmp_path, minute_per_gradient_step, prefetch):
+    config = tiny_config("minco", **{"schedule.wall_clock_budget_minutes": 4.5, "replay.prefetch": prefetch})
     summary = train(config, tmp_path / "straight")
     # rounds of 2 steps at env steps 0 and 20; at 40 the first step passes 4.5 minutes and ends the round
     assert minute_per_gradient_step["steps"] == 5
