@@ -1,4 +1,4 @@
-"""The README's CLI reference rows of ``minco table`` and ``minco plot`` list every option the commands take."""
+"""The README's CLI reference rows of ``minco table``, ``minco plot`` and ``minco bench loop`` list every option the commands take."""
 
 from __future__ import annotations
 
@@ -19,10 +19,12 @@ def _reference_row(command: str) -> str:
     return rows[0]
 
 
-@pytest.mark.parametrize("command", ["table", "plot"])
+@pytest.mark.parametrize("command", ["table", "plot", "bench loop"])
 def test_the_cli_reference_row_names_every_option(command: str) -> None:
     documented = set(re.findall(r"--[a-z][a-z-]*", _reference_row(command)))
-    click_command = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
+    click_command = typer.main.get_command(app)
+    for name in command.split():
+        click_command = click_command.commands[name]  # type: ignore[attr-defined]
     missing = []
     for parameter in click_command.params:
         names = [name for name in (*parameter.opts, *parameter.secondary_opts) if name.startswith("--")]
