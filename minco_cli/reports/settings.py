@@ -3,8 +3,9 @@
 Two runs of one method on one task are samples of the same experiment only when their fully
 resolved configs agree in every key except the seed and the keys that cannot change results:
 where files are (video paths), how the run is executed (device, CPU threads, replay storage and
-prefetching, what is kept on disk, checkpoint cadence) and what is logged (diagnostics, logging/tracking sections). Everything else,
-budget and episode length included, is a *setting*; runs that differ in one are reported apart.
+prefetching, what is kept on disk, checkpoint cadence) and what is logged (diagnostics,
+logging/tracking sections). Everything else, budget and episode length included, is a *setting*;
+runs that differ in one are reported apart.
 """
 
 from __future__ import annotations

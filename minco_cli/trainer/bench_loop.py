@@ -48,6 +48,7 @@ from .prefetch import round_batches
 from .presets import resolve_config
 from .replay import SequenceReplay
 from .run import resolve_device
+from .world_model import Batch
 
 PARTS = ("policy", "physics", "render", "replay write")
 DEFAULT_TASKS = ("dmc:cartpole-balance", "dmc_distracted:cartpole-balance")
@@ -317,7 +318,7 @@ def time_prefetch(
     """Rounds of ``steps`` gradient steps on sampled batches, sampled in turn and one step ahead taking
     turns, the first of each pair swapping every round (after one warm-up step)."""
 
-    def sample() -> Any:
+    def sample() -> Batch:
         return agent.batch_to_device(replay.sample(batch_size, length, rng))
 
     def train_round(ahead: bool) -> None:
