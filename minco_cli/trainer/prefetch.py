@@ -28,9 +28,9 @@ def round_batches(make: Callable[[], Item], count: int, stop: Callable[[], bool]
     """Up to ``count`` results of ``make()``, in call order, ending early once ``stop()`` is true.
 
     ``stop`` is asked before each item, as a loop that calls ``make`` itself would ask it. With
-    ``ahead``, each call after the first runs in one worker thread while the caller still works
-    on the previous item; the calls run one at a time and in the same order, so a ``make`` that
-    draws from a random generator draws the same values. The one difference: when ``stop`` ends
+    ``ahead``, every call runs in one worker thread, and each call after the first starts while
+    the caller still works on the previous item; the calls run one at a time and in the same
+    order, so a ``make`` that draws from a random generator draws the same values. The one difference: when ``stop`` ends
     the round after its first item, one call more has been made. Closing the iterator (the
     caller's loop ending, or raising) waits for that call, so nothing touches the replay after
     the round.

@@ -38,18 +38,20 @@ def test_ahead_gives_the_same_draws_in_order_from_a_worker_thread(count):
 
 
 def test_the_next_call_runs_while_the_caller_works_on_the_item_before():
-    started = threading.Event()
+    calls: list[int] = []
+    second_started = threading.Event()
 
     def make():
-        started.set()
-        return 1
+        calls.append(len(calls))
+        if len(calls) == 2:
+            second_started.set()
+        return len(calls)
 
     batches = round_batches(make, 2, never, ahead=True)
-    next(batches)
-    started.clear()
+    assert next(batches) == 1
     # the caller has not asked for the second item yet, and it is already being made
-    assert started.wait(timeout=5)
-    assert list(batches) == [1]
+    assert second_started.wait(timeout=5)
+    assert list(batches) == [2]
 
 
 @pytest.mark.parametrize("stop_after", [0, 1, 3])
