@@ -9,6 +9,9 @@ TORCH_SPEC ?= torch==2.13.0
 TORCH_PIP_ARGS ?=
 MANISKILL ?= 0
 TEST_MANISKILL ?= 1
+# processes that share the default suite (pytest-xdist): on 2 cores 2 run it in about 6 minutes
+# instead of 9 one after the other; TEST_WORKERS=0 runs it in this process
+TEST_WORKERS ?= 2
 PY := $(VENV)/bin/python
 MINCO := $(VENV)/bin/minco
 export MUJOCO_GL ?= egl
@@ -37,7 +40,7 @@ $(STAMP): pyproject.toml scripts/install-system-deps.sh
 
 test:
 	@$(MAKE) --no-print-directory setup MANISKILL=$(TEST_MANISKILL)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 test-slow:
 	@$(MAKE) --no-print-directory setup MANISKILL=$(TEST_MANISKILL)

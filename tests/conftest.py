@@ -1,6 +1,13 @@
 """Fixtures every test gets."""
 
+import os
+
 import pytest
+
+# rich fixes a console's width when the console is built if COLUMNS is set (pytest-xdist's workers and
+# some shells export it), and the CLI builds its consoles at import: unset it before a test imports
+# the CLI, so that each test's CliRunner(env={"COLUMNS": ...}) decides the width.
+os.environ.pop("COLUMNS", None)
 
 
 @pytest.fixture(autouse=True)

@@ -55,6 +55,16 @@ def test_an_empty_video_folder_is_named(tmp_path: Path) -> None:
     _assert_bad_input(["train", "--set", f"env.videos={tmp_path}"], f"video directory '{tmp_path}' holds no video files")
 
 
+def test_an_error_longer_than_the_console_stays_on_one_line(tmp_path: Path) -> None:
+    """Rich wraps at 80 columns where output is not a terminal; the error line must not be broken there."""
+    videos = tmp_path / ("clips-" + "x" * 100)
+    videos.mkdir()
+    outcome = CliRunner().invoke(app, ["train", "--set", f"env.videos={videos}"])
+    assert outcome.exit_code == 2
+    first_line = outcome.output.splitlines()[0]
+    assert first_line.startswith(f"error: video directory '{videos}' holds no video files (looked for .avi"), outcome.output
+
+
 def test_bench_trainer_on_cuda_without_cuda() -> None:
     torch = pytest.importorskip("torch")
     if torch.cuda.is_available():

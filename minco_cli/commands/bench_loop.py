@@ -10,9 +10,9 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
 
+from minco_cli.commands.messages import print_error
 from minco_cli.envs import UnknownTaskError
 from minco_cli.envs.options import EnvOptionError
 from minco_cli.envs.videos import VideoSourceError, check_video_source
@@ -70,7 +70,7 @@ def bench_loop_command(
             prefetch_steps=prefetch_steps,
         )
     except (CommandLineError, UnknownTaskError, EnvOptionError, VideoSourceError, ConfigError, ValueError) as error:
-        Console(stderr=True).print(f"[red]error:[/red] {escape(str(error))}", highlight=False)
+        print_error(str(error))
         raise typer.Exit(2) from None
     console.print(loop_table(report, method))
     console.print(async_table(report))

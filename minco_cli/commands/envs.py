@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
 
+from minco_cli.commands.messages import print_error
 from minco_cli.envs import EnvSettings, UnknownTaskError, list_tasks, make_env, parse_task_id
 from minco_cli.envs.options import EnvOptionError
 from minco_cli.envs.videos import VideoSourceError, check_video_source
@@ -63,7 +63,7 @@ def show_command(
             check_video_source(videos)
         strip = frame_strip(task_id, videos=videos, options=options, steps=steps, seed=seed)
     except (CommandLineError, UnknownTaskError, EnvOptionError, VideoSourceError) as error:
-        Console(stderr=True).print(f"[red]error:[/red] {escape(str(error))}", highlight=False)
+        print_error(str(error))
         raise typer.Exit(2) from None
     out.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(out), strip[..., ::-1])

@@ -16,6 +16,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from minco_cli.commands.messages import print_error
 from minco_cli.reports import (
     BadSelectionError,
     Band,
@@ -90,7 +91,7 @@ def table_command(
     """Table I (tasks x methods, mean ± std over seeds), ablations, Table II and aggregate statistics."""
     errors = Console(stderr=True, soft_wrap=True)
     if long and table_format is not TableFormat.csv:
-        _fail(errors, "--long needs --format csv", 2)
+        _fail("--long needs --format csv", 2)
     if long:
         # The long table needs the runs and their groups only: no statistics are computed.
         selected = _report_or_exit(
@@ -159,7 +160,7 @@ def plot_command(
             task,
         )
     except ProbeUnavailableError as error:
-        _fail(errors, str(error), 1)
+        _fail(str(error), 1)
     console = Console()
     for path in report.outcome.paths:
         console.print(f"wrote {escape(str(path))}")
@@ -167,7 +168,7 @@ def plot_command(
         errors.print(f"[yellow]note:[/yellow] {escape(note)}")
     print_load_warnings(report.results, errors)
     if not report.outcome.paths:
-        _fail(errors, f"nothing to draw for --kind {kind.value}", 1)
+        _fail(f"nothing to draw for --kind {kind.value}", 1)
 
 
 def _report_or_exit(
@@ -183,14 +184,14 @@ def _report_or_exit(
         selection = Selection(recipe, parse_where(where or ()), tuple(methods or ()), tuple(tasks or ()))
         return make(selection)
     except (ResultsNotFoundError, BadSelectionError) as error:
-        _fail(errors, str(error), 2)
+        _fail(str(error), 2)
     except NothingToReportError as error:
         print_load_warnings(error.results, errors)
-        _fail(errors, str(error), 1)
+        _fail(str(error), 1)
 
 
-def _fail(errors: Console, message: str, code: int) -> NoReturn:
-    errors.print(f"[red]error:[/red] {escape(message)}")
+def _fail(message: str, code: int) -> NoReturn:
+    print_error(message)
     raise typer.Exit(code)
 
 

@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from minco_cli.commands.messages import print_error
 from minco_cli.runner.ablate import DEFAULT_ABLATION_RECIPE, ablation
 from minco_cli.runner.api import ExitCode, RunOptions, RunResult, known_states, plan, run_grid
 from minco_cli.runner.bench import BUSY_GOAL, OVERHEAD_GOAL_S, bench_runner
@@ -35,7 +36,6 @@ from minco_cli.runner.status import JobStatus, job_statuses
 from minco_cli.runner.tracking import package_installed
 
 console = Console()
-error_console = Console(stderr=True)
 
 ResultsOption = Annotated[Path, typer.Option("--results", help="results root (holds queue.sqlite and every run)")]
 DryRunOption = Annotated[bool, typer.Option("--dry-run", help="print the job table and count; run nothing")]
@@ -65,7 +65,7 @@ _BAD_INPUT = (RecipeError, CommandLineError, FileNotFoundError, UnsafePathError,
 
 
 def _fail(error: Exception) -> typer.Exit:
-    error_console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False)
+    print_error(str(error))
     return typer.Exit(ExitCode.BAD_INPUT)
 
 

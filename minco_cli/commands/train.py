@@ -18,6 +18,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from minco_cli.commands.messages import print_error
 from minco_cli.envs.videos import VideoSourceError, check_video_source
 from minco_cli.runner.display import eval_text, progress_line, progress_text
 from minco_cli.runner.estimate import save_timings
@@ -33,7 +34,6 @@ from minco_cli.trainer.presets import PRESETS, TABLE_II, resolve_config
 __all__ = ["bench_trainer_command", "config_command", "parse_assignments", "presets_command", "train_command"]
 
 console = Console()
-error_console = Console(stderr=True)
 
 
 def _resolve(method: str, task: str, seed: int, assignments: list[str]) -> RunConfig:
@@ -61,7 +61,7 @@ def _tracking(wandb: str, tensorboard: bool) -> TrackingSettings:
 
 def _fail(error: Exception, code: int = 2) -> typer.Exit:
     """Print ``error: ...`` on stderr; the exit (2, bad input, unless ``code`` says otherwise) to raise."""
-    error_console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False)
+    print_error(str(error))
     return typer.Exit(code)
 
 
