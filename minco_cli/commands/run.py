@@ -138,8 +138,9 @@ def _print_plan(jobs: Sequence[Job], results: Path, duplicates: int, limit: int,
 
 
 def _print_failure(row: JobRow, results: Path, label: str = "failed") -> None:
+    # not wrapped at the console's width, so that the log's path stays whole in a piped or logged run
     console.print(f"[red]{label}[/red] {escape(f'{row.method} {row.task} seed {row.seed}: {row.error}')}\n"
-                  f"       log: {escape(str(results / row.run_dir / 'log.txt'))}", highlight=False)
+                  f"       log: {escape(str(results / row.run_dir / 'log.txt'))}", highlight=False, soft_wrap=True)
 
 
 def _finish(result: RunResult, results: Path) -> None:

@@ -139,6 +139,15 @@ def test_run_and_status_report_failures_with_log_paths(write_recipe, tmp_path: P
     assert cli.invoke(app, ["status", str(results)]).exit_code == 0
 
 
+def test_a_failed_job_names_its_whole_log_path_on_a_narrow_console(write_recipe, tmp_path: Path) -> None:
+    results = tmp_path / ("results-" + "x" * 80)  # the log's path is far wider than 80 columns
+    recipe = write_recipe(toy_recipe(seeds=1, extra="resources: {max_attempts: 1}\n"))
+    outcome = CliRunner(env={"COLUMNS": "80"}).invoke(app, ["run", str(recipe), "--results", str(results), "--job", f"{JOBS}:raising_job"])
+    assert outcome.exit_code == 1, outcome.output
+    logs = [line.split("log: ", 1)[1] for line in outcome.output.splitlines() if "log: " in line]
+    assert len(logs) == 2 and all(Path(log).is_file() and Path(log).name == "log.txt" for log in logs), outcome.output
+
+
 def test_status_shows_swept_values_progress_and_stale_jobs(write_recipe, tmp_path: Path) -> None:
     results = tmp_path / "results"
     recipe = write_recipe(toy_recipe(seeds=1).replace("methods: [minco, dreamer]", "methods: [minco]")
