@@ -211,8 +211,7 @@ def ablate_command(
     log_every: LogEveryOption = 60.0,
     job: JobOption = DEFAULT_JOB_FN,
 ) -> None:
-    """Run the variants of the base method without the dropped (or with the added) components, only what is not
-    done yet."""
+    """Run the variants of the base method without the dropped (or with the added) components, only what is not done yet."""
     try:
         _check_workers(workers)
         selection = parse_selection(set_, tasks=tasks, seeds=seeds)

@@ -4,8 +4,10 @@ Two runs of one method on one task are samples of the same experiment only when 
 resolved configs agree in every key except the seed and the keys that cannot change results:
 where files are (video paths), how the run is executed (device, CPU threads, replay storage and
 prefetching, what is kept on disk, checkpoint cadence) and what is logged (diagnostics,
-logging/tracking sections). Everything else, budget and episode length included, is a *setting*;
-runs that differ in one are reported apart.
+logging/tracking sections), and the keys the run's policy never reads (a uniformly random policy
+reads the environment, the budget and the evaluation cadence only; ``trainer.config.reads_setting``).
+Everything else, budget and episode length included, is a *setting*; runs that differ in one are
+reported apart.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
+
+from minco_cli.trainer.config import read_settings
 
 # Keys that identify a run (the cell it belongs to, its sample index) rather than its settings.
 IDENTITY_KEYS = ("method", "env.task", "seed")
@@ -56,8 +60,9 @@ def is_result_key(dotted_key: str) -> bool:
 
 
 def result_settings(config: Mapping[str, Any]) -> Settings:
-    """The flattened config less identity and non-result keys: what pooled runs must share."""
-    return {key: value for key, value in flatten_config(config).items() if is_result_key(key)}
+    """The flattened config less identity and non-result keys and the keys its policy never reads:
+    what pooled runs must share."""
+    return {key: value for key, value in flatten_config(read_settings(config)).items() if is_result_key(key)}
 
 
 def signature(settings: Settings) -> Signature:

@@ -20,7 +20,7 @@ from typing import Any
 
 from minco_cli.envs.options import EnvOptionError, check_task_options
 from minco_cli.envs.videos import VideoSourceError, check_video_source
-from minco_cli.trainer.config import UNHASHED_SETTINGS, ConfigError
+from minco_cli.trainer.config import UNHASHED_SETTINGS, ConfigError, policy_of, read_settings, reads_setting
 from minco_cli.trainer.presets import resolve_config
 
 from .paths import REPO_ROOT
@@ -104,7 +104,9 @@ def anchor_path(value: str, anchor: Path) -> str:
 
 
 def expand(recipe: Recipe) -> Grid:
-    """Every job of ``recipe`` in order, duplicates (same hash) dropped.
+    """Every job of ``recipe`` in order, duplicates dropped: a job with the hash of an earlier one,
+    or one that differs from an earlier one only in settings its policy never reads (a ``random``
+    job under each value of a ``kl.a`` axis is one job: the first).
 
     Each job's config is resolved and checked (settings, env options, video sources); every
     distinct problem of the whole grid is raised at once as a :class:`RecipeError`.
@@ -120,10 +122,11 @@ def expand(recipe: Recipe) -> Grid:
             if checks.config_bytes > MAX_GRID_CONFIG_BYTES:
                 break  # expanding further would only take more time and memory
             continue
-        if outcome.hash in seen:
+        identity = config_hash(read_settings(outcome.config))
+        if identity in seen:
             duplicates += 1
             continue
-        seen.add(outcome.hash)
+        seen.add(identity)
         jobs.append(outcome)
     if problems:
         found = [Problem(problem.location, f"{problem.message} ({job})") for problem, job in problems.items()]
@@ -240,7 +243,10 @@ def _make_job(
     problem = checks.size_problem(config, settings) or _source_problem(checks, config, settings)
     if problem is not None:
         return _JobProblem(problem, job)
-    variables: dict[str, Any] = {key: value for key, (location, value) in settings.items() if location[0] == "axes"}
+    policy = policy_of(config)
+    variables: dict[str, Any] = {
+        key: value for key, (location, value) in settings.items() if location[0] == "axes" and reads_setting(policy, key)
+    }
     if toggle is not None:
         variables["toggle"] = toggle
     digest = config_hash(config)

@@ -257,6 +257,53 @@ UNHASHED_SETTINGS = ("replay.keep", "replay.prefetch")
 # Settings that decide how fast a run goes, not what it learns: a run resumes under a new value (a
 # run started on 2 threads may go on with 8), and ``config.json`` then records the new one.
 EXECUTION_SETTINGS = ("threads",)
+# What a run under ``behavior.policy: uniform_random`` reads (with ``method`` and ``seed``, which
+# name it): the environment, the step budget, the evaluation cadence and the policy. It builds a
+# model that it never trains or consults, so any other setting leaves its actions and returns
+# exactly as they are; two such runs that differ only there are one experiment.
+RANDOM_POLICY_SETTINGS = (
+    "method",
+    "seed",
+    "env.",
+    "behavior.policy",
+    "schedule.total_env_steps",
+    "schedule.prefill_env_steps",
+    "schedule.eval_every_env_steps",
+    "schedule.eval_episodes",
+    "schedule.wall_clock_budget_minutes",
+)
+
+
+def reads_setting(policy: str, dotted_key: str) -> bool:
+    """Whether a run whose ``behavior.policy`` is ``policy`` reads ``dotted_key`` (e.g. ``kl.a``):
+    every run reads every setting, except a uniformly random policy (``RANDOM_POLICY_SETTINGS``)."""
+    if policy != "uniform_random":
+        return True
+    return any(dotted_key == name or (name.endswith(".") and dotted_key.startswith(name)) for name in RANDOM_POLICY_SETTINGS)
+
+
+def policy_of(config: Mapping[str, Any]) -> str:
+    """``behavior.policy`` of a config written as a nested dict (``config.json`` leaves out defaults)."""
+    return str(config.get("behavior", {}).get("policy", "learned"))
+
+
+def read_settings(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A resolved config (as a nested dict) less the settings its policy never reads."""
+    policy = policy_of(config)
+
+    def kept(node: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+        view: dict[str, Any] = {}
+        for key, value in node.items():
+            dotted = f"{prefix}{key}"
+            if isinstance(value, Mapping) and value and not reads_setting(policy, dotted):
+                inner = kept(value, f"{dotted}.")
+                if inner:
+                    view[key] = inner
+            elif reads_setting(policy, dotted):
+                view[key] = value
+        return view
+
+    return kept(config, "")
 
 
 class DiagnosticsConfig(_Section):

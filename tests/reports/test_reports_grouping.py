@@ -73,6 +73,28 @@ def test_runs_that_differ_only_in_how_they_were_executed_pool_into_one_cell(tmp_
     assert isinstance(cell, StatCell) and (cell.seeds, cell.mean) == (2, 15.0)
 
 
+def test_random_runs_that_differ_only_in_settings_a_random_policy_does_not_read_pool(tmp_path: Path) -> None:
+    random_policy = {"behavior.policy": "uniform_random"}
+    # the two recipes differ in the network and the batch, which a random policy never reads
+    write_runs(tmp_path, [FakeRun("random", TASK, 0, [10.0], recipe="quick", settings={**QUICK, **random_policy})])
+    write_runs(tmp_path, [FakeRun("random", TASK, 1, [20.0], recipe="small", settings={**SMALL, **random_policy})])
+    # the same seed again under another KL schedule: the same run, counted once
+    write_runs(tmp_path, [FakeRun("random", TASK, 1, [20.0], recipe="other", settings={**SMALL, **random_policy}, kl={"a": 1.0})])
+    # another episode length is another experiment
+    longer = {**SMALL, **random_policy, "env.time_limit": 1000}
+    write_runs(tmp_path, [FakeRun("random", TASK, 0, [50.0], recipe="long", settings=longer)])
+    report = table_report(tmp_path, FinalSpec(last_k=1), bootstrap_reps=TEST_REPS)
+    row = _row(_table(report.tables, "main-dmc"), "cartpole-swingup")
+    pooled, long = row["random"], row["random [env.time_limit=1000]"]  # the larger variant keeps the plain name
+    assert isinstance(pooled, StatCell) and (pooled.seeds, pooled.mean) == (2, 15.0)
+    assert isinstance(long, StatCell) and (long.seeds, long.mean) == (1, 50.0)
+    assert any("duplicate run (random" in warning for warning in report.results.warnings)
+    # a learned policy reads them all: the same two recipes stay apart
+    _two_recipes(tmp_path)
+    minco = _row(_table(table_report(tmp_path, bootstrap_reps=TEST_REPS).tables, "main-dmc"), "cartpole-swingup")
+    assert "minco [network.cnn_depth=32, schedule.batch_size=50]" in minco
+
+
 def test_fabricated_small_recipe_settings_are_in_the_config(tmp_path: Path) -> None:
     # The split above rests on these keys reaching config.json (defaults of the fabricator otherwise).
     write_runs(tmp_path, constant_runs("minco", TASK, [1], settings=SMALL))

@@ -93,6 +93,29 @@ def test_duplicate_grid_points_are_merged(write_recipe) -> None:
     assert grid.duplicates == 1
 
 
+def test_a_random_job_is_not_repeated_for_each_value_of_a_setting_it_does_not_read(write_recipe) -> None:
+    path = write_recipe("""
+        methods: [minco, random]
+        tasks: [toy:reach]
+        seeds: [0, 1]
+        axes:
+          kl.a: [8.0e-5, 8.0e-4]
+          env.time_limit: [100, 200]
+        """)
+    grid = expand(load_recipe(path))
+    points = [(job.method, job.seed, job.variables) for job in grid.jobs]
+    assert [point for point in points if point[0] == "minco"] == [
+        ("minco", seed, {"kl.a": a, "env.time_limit": limit}) for seed in (0, 1) for a in (8e-5, 8e-4) for limit in (100, 200)
+    ]
+    # the random policy reads the episode length, not the KL schedule: one job per seed and length
+    assert [point for point in points if point[0] == "random"] == [
+        ("random", seed, {"env.time_limit": limit}) for seed in (0, 1) for limit in (100, 200)
+    ]
+    assert grid.duplicates == 4
+    kept = next(job for job in grid.jobs if job.method == "random")
+    assert kept.config["kl"]["a"] == 8e-5 and kept.hash == config_hash(kept.config)  # the first grid point's job, as hashed before
+
+
 def test_ablation_derives_variants_with_the_recipe_settings(write_recipe) -> None:
     path = write_recipe("""
         name: base

@@ -10,7 +10,7 @@ import torch
 from minco_cli.runner.expand import config_hash
 from minco_cli.trainer import losses
 from minco_cli.trainer.agent import Agent
-from minco_cli.trainer.config import ConfigError, config_from_dict
+from minco_cli.trainer.config import ConfigError, config_from_dict, reads_setting
 from minco_cli.trainer.errors import TrainingError
 from minco_cli.trainer.replay import SequenceReplay
 from minco_cli.trainer.presets import resolve_config
@@ -160,6 +160,34 @@ def test_the_random_preset_acts_uniformly_takes_no_gradient_step_and_resumes_exa
     fresh = Agent(config, 2, torch.device("cpu")).state_dict()
     assert all(torch.equal(value, fresh[name]) for name, value in state.items())
     assert killed_and_resumed(config, tmp_path / "crashed") == records
+
+
+# Settings of every other part of the trainer: the model, its losses, the optimisers, the
+# imagination, the training cadence and the numeric precision.
+UNREAD_BY_RANDOM = {
+    "network.cnn_depth": 16,
+    "network.hidden_size": 24,
+    "kl.a": 8e-4,
+    "kl.schedule": "constant",
+    "loss.representation": "reconstruction",
+    "behavior.horizon": 6,
+    "behavior.action_entropy_scale": 0.01,
+    "optim.model_lr": 1e-3,
+    "schedule.train_every_env_steps": 40,
+    "schedule.batch_size": 5,
+    "schedule.model_warmup_steps": 3,
+    "precision": "bf16",
+}
+
+
+def test_a_random_run_is_the_same_whatever_the_settings_it_does_not_read(tiny_config, tmp_path):
+    assert not any(reads_setting("uniform_random", key) for key in UNREAD_BY_RANDOM)
+    train(tiny_config("random"), tmp_path / "defaults")
+    train(tiny_config("random", **UNREAD_BY_RANDOM), tmp_path / "changed")
+    assert run_records(tmp_path / "changed") == run_records(tmp_path / "defaults")
+    # and one it reads changes them
+    train(tiny_config("random", **{"schedule.eval_episodes": 2}), tmp_path / "read")
+    assert run_records(tmp_path / "read") != run_records(tmp_path / "defaults")
 
 
 def test_a_minco_run_trains_on_state_frames(tiny_overrides, tmp_path):
