@@ -186,7 +186,7 @@ class _GridChecks:
                 self._videos[source] = None
             except (VideoSourceError, OSError) as error:
                 relative = not os.path.isabs(os.path.expanduser(written))
-                self._videos[source] = f"{error} (relative paths are taken from {self._anchor})" if relative else str(error)
+                self._videos[source] = f"{str(error).rstrip('.')} (relative paths are taken from {self._anchor})" if relative else str(error)
         return self._videos[source]
 
 
