@@ -71,7 +71,7 @@ bench_app.command("loop")(bench_loop_commands.bench_loop_command)
 
 @bench_app.command("envs")
 def bench_envs_command(
-    frames: Annotated[int, typer.Option(help="frames rendered per suite and render path")] = 200,
+    frames: Annotated[int, typer.Option(min=1, help="frames rendered per suite and render path")] = 200,
     videos: Annotated[str | None, typer.Option(help="video dir or glob for the distracted suite (default: procedural)")] = None,
     maniskill: Annotated[bool, typer.Option(help="include ManiSkill (needs SAPIEN and a Vulkan driver)")] = True,
 ) -> None:

@@ -1,4 +1,4 @@
-"""Bad input to ``train``, ``config``, ``envs show`` and ``bench trainer``: one ``error:`` line, exit 2."""
+"""Bad input to the commands (``train``, ``config``, ``envs show``, the benches, ranges of every command's counts): one error, exit 2."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from minco_cli.cli import app as minco_app
 from minco_cli.commands import envs as env_commands
 from minco_cli.commands import train as train_commands
 
@@ -115,3 +116,19 @@ def test_train_writes_tensorboard_events_when_asked(tmp_path: Path, monkeypatch:
     assert [(scalar.step, scalar.value) for scalar in events.Scalars("eval/eval_return")] == [(40, 3.5)]
     bad = cli.invoke(app, ["train", "--task", "reach", "--wandb", "yes"])
     assert bad.exit_code == 2 and bad.output.startswith("error: --wandb must be off, offline or online, got 'yes'")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["bench", "trainer", "--steps", "0"],
+        ["bench", "envs", "--frames", "0"],
+        ["envs", "show", "reach", "--seed", "-1"],
+        ["run", "quickstart", "--dry-run", "--limit", "-1"],
+        ["plot", ".", "--kind", "probe", "--seed", "-1"],
+    ],
+)
+def test_a_count_or_seed_below_its_range_is_refused_before_anything_runs(args: list[str]) -> None:
+    outcome = cli.invoke(minco_app, args)
+    assert outcome.exit_code == 2, outcome.output
+    assert f"Invalid value for '{args[-2]}'" in outcome.output and "Traceback" not in outcome.output

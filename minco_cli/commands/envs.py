@@ -51,7 +51,7 @@ def show_command(
     videos: Annotated[str | None, typer.Option("--videos", help="directory or glob of videos")] = None,
     protocol: Annotated[str | None, typer.Option("--protocol", help="repo|segmentation (DMC), composite|repo (ManiSkill)")] = None,
     steps: Annotated[int, typer.Option("--steps", min=1, help="frames in the strip")] = 8,
-    seed: Annotated[int, typer.Option("--seed")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="seed of the episode shown")] = 0,
 ) -> None:
     """Write a strip of frames from a random policy: distracted on top, undistracted below."""
     options = {"protocol": protocol} if protocol else {}

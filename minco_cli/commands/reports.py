@@ -143,7 +143,7 @@ def plot_command(
     band: Annotated[Band, typer.Option("--band", help="curves: ± one std, or the 95% bootstrap CI")] = Band.std,
     smooth: Annotated[int, typer.Option("--smooth", min=1, help="curves: moving average over K evals")] = 1,
     frames: Annotated[int, typer.Option("--frames", min=1, help="frames in the probe strip and GIF")] = 8,
-    seed: Annotated[int | None, typer.Option("--seed", help="probe: this seed (default: the lowest)")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", min=0, help="probe: this seed (default: the lowest)")] = None,
     bootstrap_reps: RepsOption = DEFAULT_BOOTSTRAP_REPS,
 ) -> None:
     """Figures in the paper's style: curves, ablation, hparams (a/b/c sweeps), conflict, probe, profile."""

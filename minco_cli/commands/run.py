@@ -51,7 +51,7 @@ CpusOption = Annotated[int | None, typer.Option(
     min=1, help="slurm: CPUs per job (default: resources.threads_per_worker, else 1)")]
 GpusPerJobOption = Annotated[float | None, typer.Option(
     min=0.01, help="GPUs per job: 0.25 packs four jobs on a GPU (local, ray); whole GPUs on slurm")]
-LimitOption = Annotated[int, typer.Option(help="dry run: rows shown (0: all)")]
+LimitOption = Annotated[int, typer.Option(min=0, help="dry run: rows shown (0: all)")]
 LogEveryOption = Annotated[float, typer.Option(
     min=0.0, help="without a terminal: seconds between progress lines of the running jobs")]
 JobOption = Annotated[str, typer.Option(hidden=True, help="job callable module:function (tests, benchmarks)")]

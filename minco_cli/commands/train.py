@@ -162,7 +162,7 @@ def bench_trainer_command(
     methods: Annotated[list[str], typer.Option("--method", help="methods to time (repeatable)")] = ["minco", "dreamer", "repo"],
     batch_size: Annotated[int, typer.Option(help="sequences per batch (paper: 50)")] = 50,
     sequence_length: Annotated[int, typer.Option(help="steps per sequence (paper: 50)")] = 50,
-    steps: Annotated[int, typer.Option(help="timed gradient steps per method, after one warm-up")] = 3,
+    steps: Annotated[int, typer.Option(min=1, help="timed gradient steps per method, after one warm-up")] = 3,
     device: Annotated[str, typer.Option(help="auto, cpu or cuda")] = "auto",
     precision: Annotated[
         list[str], typer.Option("--precision", help="fp32, bf16 or auto (repeatable: one row per method and precision)")
