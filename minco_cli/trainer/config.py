@@ -257,6 +257,8 @@ UNHASHED_SETTINGS = ("replay.keep", "replay.prefetch")
 # Settings that decide how fast a run goes, not what it learns: a run resumes under a new value (a
 # run started on 2 threads may go on with 8), and ``config.json`` then records the new one.
 EXECUTION_SETTINGS = ("threads",)
+# The frame size every network is built for (Dreamer's and the paper's 64 x 64).
+IMAGE_SIZE = 64
 # What a run under ``behavior.policy: uniform_random`` reads (with ``method`` and ``seed``, which
 # name it): the environment, the step budget, the evaluation cadence and the policy. It builds a
 # model that it never trains or consults, so any other setting leaves its actions and returns
@@ -704,6 +706,11 @@ def consistency_problems(config: RunConfig) -> list[str]:
         )
     if overshoot and config.iso_dream.enabled:
         problems.append("loss.reward_overshoot_steps is for RSSM branches; Iso-Dream's noncontrollable branch is not one")
+    if config.env.image_size != IMAGE_SIZE:
+        problems.append(
+            f"env.image_size={config.env.image_size}: the networks take {IMAGE_SIZE} x {IMAGE_SIZE} frames (the paper's; "
+            "the encoder's four stride-2 convolutions and the decoders are built for that size)"
+        )
     state_frames = config.env.options.get("state_frames") is True
     if (config.network.encoder == "state_code") != state_frames:
         problems.append(

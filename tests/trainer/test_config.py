@@ -59,6 +59,8 @@ def test_every_preset_resolves():
         ({"schedule.sequence_length": 60, "env.train_time_limit": 100}, r"longer than an episode \(51 frames = env.train_time_limit"),
         ({"env.train_time_limit": 1}, "env.train_time_limit=1 must be >= env.action_repeat=2"),
         ({"replay.capacity": 10}, "replay.capacity"),
+        ({"env.image_size": 128}, "env.image_size=128: the networks take 64 x 64 frames"),
+        ({"env.image_size": 7}, "env.image_size=7"),
     ],
 )
 def test_bad_settings_name_the_setting(overrides, message):
