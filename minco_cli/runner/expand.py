@@ -97,6 +97,13 @@ def config_hash(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(canonical_json(hash_view(config)).encode()).hexdigest()
 
 
+def job_identity(job: Job) -> str:
+    """What makes two jobs one experiment: the hash of the settings its policy reads, which is the
+    job's own hash where it reads them all (so it is computed once)."""
+    read = read_settings(job.config)
+    return job.hash if read == job.config else config_hash(read)
+
+
 def anchor_path(value: str, anchor: Path) -> str:
     """``value`` (a path or glob) made absolute against ``anchor`` and normalised."""
     expanded = os.path.expanduser(value)
@@ -122,7 +129,7 @@ def expand(recipe: Recipe) -> Grid:
             if checks.config_bytes > MAX_GRID_CONFIG_BYTES:
                 break  # expanding further would only take more time and memory
             continue
-        identity = config_hash(read_settings(outcome.config))
+        identity = job_identity(outcome)
         if identity in seen:
             duplicates += 1
             continue

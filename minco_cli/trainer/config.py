@@ -276,10 +276,15 @@ RANDOM_POLICY_SETTINGS = (
 )
 
 
+def reads_every_setting(policy: str) -> bool:
+    """Whether a run whose ``behavior.policy`` is ``policy`` reads every setting: all but a uniformly random policy."""
+    return policy != "uniform_random"
+
+
 def reads_setting(policy: str, dotted_key: str) -> bool:
     """Whether a run whose ``behavior.policy`` is ``policy`` reads ``dotted_key`` (e.g. ``kl.a``):
     every run reads every setting, except a uniformly random policy (``RANDOM_POLICY_SETTINGS``)."""
-    if policy != "uniform_random":
+    if reads_every_setting(policy):
         return True
     return any(dotted_key == name or (name.endswith(".") and dotted_key.startswith(name)) for name in RANDOM_POLICY_SETTINGS)
 
@@ -290,8 +295,11 @@ def policy_of(config: Mapping[str, Any]) -> str:
 
 
 def read_settings(config: Mapping[str, Any]) -> dict[str, Any]:
-    """A resolved config (as a nested dict) less the settings its policy never reads."""
+    """A resolved config (as a nested dict) less the settings its policy never reads (a shallow
+    copy where it reads them all)."""
     policy = policy_of(config)
+    if reads_every_setting(policy):
+        return dict(config)
 
     def kept(node: Mapping[str, Any], prefix: str) -> dict[str, Any]:
         view: dict[str, Any] = {}
