@@ -37,7 +37,23 @@ _Item = TypeVar("_Item")
 
 
 class VideoSourceError(ValueError):
-    """A video set that names no file, or a file that cannot be decoded."""
+    """A video set that names no file, or a file that cannot be decoded.
+
+    ``reason`` says what is wrong; ``hint``, where there is one, what to do about it. The runner
+    puts its own note on relative paths between the two.
+    """
+
+    def __init__(self, reason: str, hint: str | None = None) -> None:
+        self.reason = reason.rstrip(".")
+        self.hint = hint
+        super().__init__(f"{self.reason}; {hint}" if hint else f"{self.reason}.")
+
+
+# the one source a new user is likely to lack: the paper's recipes point at clips they download
+MISSING_SOURCE_HINT = (
+    "the paper's Kinetics-400 clips are not shipped: the README's *Reproducing the paper* says where "
+    "to put them, and any directory of video files will do instead"
+)
 
 
 def resolve_video_files(spec: str) -> list[Path]:
@@ -52,7 +68,7 @@ def resolve_video_files(spec: str) -> list[Path]:
             )
         return files
     if not glob.has_magic(expanded) and not os.path.exists(expanded):
-        raise VideoSourceError(f"no videos at {spec}: no such file or directory.")
+        raise VideoSourceError(f"no videos at {spec}: no such file or directory", MISSING_SOURCE_HINT)
     if "**" in expanded and os.path.dirname(expanded.split("**", 1)[0]) in ("", os.sep):
         raise VideoSourceError(f"video glob {spec!r} would search the whole file system; start it at a directory.")
     matches = _at_most(glob.iglob(expanded, recursive=True), spec)

@@ -191,10 +191,17 @@ class _GridChecks:
             try:
                 check_video_source(source)
                 self._videos[source] = None
-            except (VideoSourceError, OSError) as error:
-                relative = not os.path.isabs(os.path.expanduser(written))
-                self._videos[source] = f"{str(error).rstrip('.')} (relative paths are taken from {self._anchor})" if relative else str(error)
+            except OSError as error:
+                self._videos[source] = self._video_message(str(error).rstrip("."), None, written)
+            except VideoSourceError as error:
+                self._videos[source] = self._video_message(error.reason, error.hint, written)
         return self._videos[source]
+
+    def _video_message(self, reason: str, hint: str | None, written: str) -> str:
+        """The reason, the note on where relative paths start (where ``written`` is one), and the hint."""
+        if not os.path.isabs(os.path.expanduser(written)):
+            reason = f"{reason} (relative paths are taken from {self._anchor})"
+        return f"{reason}; {hint}" if hint else reason
 
 
 def _iterate_jobs(recipe: Recipe, checks: _GridChecks) -> Iterator[Job | _JobProblem]:
