@@ -20,7 +20,7 @@ from typing import Any
 
 from minco_cli.envs.options import EnvOptionError, check_task_options
 from minco_cli.envs.videos import VideoSourceError, check_video_source
-from minco_cli.trainer.config import UNHASHED_SETTINGS, ConfigError, policy_of, read_settings, reads_setting
+from minco_cli.trainer.config import UNHASHED_SETTINGS, ConfigError, policy_of, read_settings, reads_every_setting, reads_setting
 from minco_cli.trainer.presets import resolve_config
 
 from .paths import REPO_ROOT
@@ -100,8 +100,9 @@ def config_hash(config: Mapping[str, Any]) -> str:
 def job_identity(job: Job) -> str:
     """What makes two jobs one experiment: the hash of the settings its policy reads, which is the
     job's own hash where it reads them all (so it is computed once)."""
-    read = read_settings(job.config)
-    return job.hash if read == job.config else config_hash(read)
+    if reads_every_setting(policy_of(job.config)):
+        return job.hash
+    return config_hash(read_settings(job.config))
 
 
 def anchor_path(value: str, anchor: Path) -> str:
