@@ -113,7 +113,7 @@ class Agent(nn.Module):
         with self.autocast():
             value_loss = self.behavior.value_loss(imagination.latent, imagination.returns)
         self._optimise(self.value_optimizer, value_loss, [self.behavior.critic_parameters()])
-        self.behavior.update_slow_value()
+        self.behavior.update_value_copies()
         behaviour = {
             "loss/value": value_loss,
             "action_entropy": imagination.action_entropy,

@@ -111,8 +111,17 @@ class ActorCritic(nn.Module):
             )
         self.value = scalar_head(feature_size, hidden_size, dreamer_v3)
         self.slow_value_fraction = dreamer_v3.slow_value_fraction
-        # registered only when on, like return_scale; the value optimiser never trains it
+        # registered only when on, like return_scale; the value optimiser never trains these copies
         self.slow_value = copy.deepcopy(self.value).requires_grad_(False) if self.slow_value_fraction is not None else None
+        self.target_value = copy.deepcopy(self.value).requires_grad_(False) if config.target_value_every is not None else None
+        if self.target_value is not None:
+            # a buffer, so that a resumed run refreshes the copy on the same value steps
+            self.register_buffer("value_steps", torch.zeros((), dtype=torch.long))
+
+    @property
+    def bootstrap_value(self) -> nn.Module:
+        """The value the lambda-returns bootstrap from: the target copy if there is one, else the value."""
+        return self.value if self.target_value is None else self.target_value
 
     def features(self, latent: torch.Tensor) -> torch.Tensor:
         """What actor and value read of a policy latent."""
@@ -143,8 +152,9 @@ class ActorCritic(nn.Module):
             # through an input network, values and entropy read detached features (Iso-Dream's
             # targets and actor use imag_feat.detach()): the actor's gradient comes via the rewards
             features = latent if self.input_network is None else self.features(latent).detach()
-            with frozen(list(self.value.parameters())):
-                values = self.value(features.detach() if config.actor_value_gradient == "detached" else features)
+            bootstrap = self.bootstrap_value
+            with frozen(list(bootstrap.parameters())):
+                values = bootstrap(features.detach() if config.actor_value_gradient == "detached" else features)
         returns = L.lambda_returns(trajectory.reward[:-1], values[:-1], values[-1], config.gamma, config.lambda_)
         if reinforce:
             # the start state through the actor too: the first imagined action was taken there
@@ -178,7 +188,7 @@ class ActorCritic(nn.Module):
         ``acting_mean`` and ``acting_std`` are the policy's Gaussian at the start and every imagined state."""
         scored = len(returns)
         with torch.no_grad():
-            baseline = torch.cat([self.value(start_features[None]), values[: scored - 1]])
+            baseline = torch.cat([self.bootstrap_value(start_features[None]), values[: scored - 1]])
         log_prob = self.actor.log_prob(acting_mean[:scored], acting_std[:scored], actions[:scored].detach())
         if self.return_scale is not None:
             scale = self.return_scale.update(returns)
@@ -204,8 +214,15 @@ class ActorCritic(nn.Module):
             return L.two_hot_value_loss(output, target, self.value.bins)
         return L.value_loss(output, target)
 
-    def update_slow_value(self) -> None:
-        """After a value step: the slow value moves ``slow_value_fraction`` of the way toward the value."""
+    def update_value_copies(self) -> None:
+        """After a value step: the slow value moves ``slow_value_fraction`` of the way toward the value,
+        and the target value becomes the value on every ``target_value_every``-th step."""
         if self.slow_value is not None:
             assert self.slow_value_fraction is not None
             ema_update_(self.value, self.slow_value, self.slow_value_fraction)
+        if self.target_value is not None:
+            assert self.config.target_value_every is not None
+            self.value_steps += 1
+            # a weight of 1 (copy) or 0 (keep) as a tensor: no host sync on CUDA
+            refresh = (self.value_steps % self.config.target_value_every == 0).float()
+            ema_update_(self.value, self.target_value, refresh)

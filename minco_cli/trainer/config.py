@@ -174,6 +174,11 @@ class BehaviorConfig(_Section):
         "value's input as well as the rewards' (Dreamer v1, the authors); detached: the values in those returns are "
         "constants to the actor, which then follows the predicted rewards alone (a deviation, for diagnosis)",
     )
+    target_value_every: PositiveInt | None = Field(
+        None, description="the lambda-returns bootstrap from a copy of the value, refreshed from it every this many "
+        "value steps, which is also reinforce's baseline (DreamerV2's slow_target True, slow_target_update 100, "
+        "slow_target_fraction 1; a deviation from the authors' Dreamer v1); null: from the value being trained (the authors)",
+    )
     policy: Literal["learned", "uniform_random"] = Field(
         "learned", description="learned: the actor, trained as above; uniform_random: uniformly random actions "
         "in training and evaluation and no gradient steps (the `random` preset, the return others are read against)",
@@ -242,6 +247,7 @@ LATER_SETTINGS_DEFAULTS: dict[str, Any] = {
     "behavior.policy": "learned",
     "behavior.actor_gradient": "dynamics",
     "behavior.actor_value_gradient": "through",
+    "behavior.target_value_every": None,
     "env.train_time_limit": None,
     "loss.reward_overshoot_steps": 0,
     "loss.embedding_prediction": False,

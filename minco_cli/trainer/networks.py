@@ -312,7 +312,7 @@ def tanh_gaussian_log_prob(noise: torch.Tensor, pre_tanh: torch.Tensor, std: tor
 
 
 @torch.no_grad()
-def ema_update_(online: nn.Module, target: nn.Module, tau: float) -> None:
+def ema_update_(online: nn.Module, target: nn.Module, tau: float | torch.Tensor) -> None:
     """target <- tau * online + (1 - tau) * target, parameter by parameter (HRSSM's ``soft_update_params``,
     DreamerV3's slow value)."""
     for online_parameter, target_parameter in zip(online.parameters(), target.parameters(), strict=True):

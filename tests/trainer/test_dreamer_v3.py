@@ -244,7 +244,7 @@ def test_the_slow_value_starts_as_the_value_and_moves_its_fraction_toward_it(tin
         assert not slow_parameter.requires_grad
     constant_output(behavior.value, 2.0)
     constant_output(behavior.slow_value, 1.0)
-    behavior.update_slow_value()
+    behavior.update_value_copies()
     assert behavior.slow_value.net[-1].bias.item() == pytest.approx(0.25 * 2.0 + 0.75 * 1.0)
     slow_ids = {id(parameter) for parameter in behavior.slow_value.parameters()}
     assert not slow_ids & {id(parameter) for parameter in behavior.critic_parameters()}
