@@ -62,7 +62,8 @@ learning-check: setup
 learning-check-minco: setup
 	$(PY) scripts/learning_check.py --method minco
 
-# MInCo learns Distracted DMC cartpole-balance on 2 CPU cores in under 45 minutes (not in CI: too long)
+# Issue 8's check: MInCo on Distracted DMC cartpole-balance, 45 minutes on 2 CPU cores, against a random
+# policy (not in CI: too long). It does not pass yet: docs/learning-check-dmc.md
 learning-check-dmc: setup
 	$(PY) scripts/learning_check.py --check dmc
 
