@@ -52,7 +52,8 @@ class VideoSourceError(ValueError):
 # the one source a new user is likely to lack: the paper's recipes point at clips they download
 MISSING_SOURCE_HINT = (
     "the paper's Kinetics-400 clips are not shipped: the README's *Reproducing the paper* says where "
-    "to put them, and any directory of video files will do instead"
+    "to put them, and any directory of video files will do instead; on the command line, "
+    "--set env.videos=DIR --set env.eval_videos=DIR"
 )
 
 

@@ -81,15 +81,39 @@ def closest_settings(key: str, n: int = 3) -> list[str]:
     return [setting for setting in SETTING_KEYS if setting.rsplit(".", 1)[-1] in leaves][:n]
 
 
-def setting_problem(key: str) -> str | None:
-    """Why ``key`` is not a config setting, with the closest full dotted keys; None if it is one."""
+def recipe_spelling(key: str) -> str | None:
+    """The setting that a recipe block writes as ``key`` (``budget.batch_size`` -> ``schedule.batch_size``), or None."""
+    block, _, rest = key.partition(".")
+    if not rest:
+        return None
+    if block == "budget":
+        return f"schedule.{rest}"
+    if block == "overrides":
+        return rest
+    if block == "videos":
+        return dict(zip(("train", "eval"), VIDEO_KEYS, strict=True)).get(rest)
+    return None
+
+
+def _is_setting(key: str) -> bool:
     try:
         set_dotted(copy.deepcopy(_DEFAULT_TREE), key, None)
     except ConfigError:
-        close = closest_settings(key)
-        hint = f"did you mean {', '.join(close)}?" if close else "`minco config METHOD TASK` lists every setting"
-        return f"unknown setting {key!r}; {hint}"
-    return None
+        return False
+    return True
+
+
+def setting_problem(key: str) -> str | None:
+    """Why ``key`` is not a config setting, with the closest full dotted keys; None if it is one."""
+    if _is_setting(key):
+        return None
+    setting = recipe_spelling(key)
+    if setting is not None and _is_setting(setting):
+        # a recipe's block spelling (budget:, videos:, overrides:) typed on the command line
+        return f"unknown setting {key!r}; a recipe's {key.partition('.')[0]}: block writes the setting {setting}, which --set takes as {setting}=VALUE"
+    close = closest_settings(key)
+    hint = f"did you mean {', '.join(close)}?" if close else "`minco config METHOD TASK` lists every setting"
+    return f"unknown setting {key!r}; {hint}"
 
 
 def parse_assignments(assignments: Sequence[str], *, reserved: Mapping[str, str] | None = None) -> dict[str, Any]:

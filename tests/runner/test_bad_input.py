@@ -68,7 +68,7 @@ CORPUS: dict[str, tuple[str | bytes, list[str]]] = {
                                    [":5:", "budget.eval_every_env_steps", "past the budget"]),
     "missing videos": (GOOD + "videos: {train: no/such/clips}\n",
                        [":3:", "videos.train", "no videos at", "no such file or directory (relative paths are taken from",
-                        "*Reproducing the paper* says where"]),
+                        "*Reproducing the paper* says where", "--set env.videos=DIR --set env.eval_videos=DIR"]),
     "videos that do not decode": (GOOD + "videos: {train: broken, relative_to: recipe}\n",
                                   [":3:", "videos.train", "cannot decode"]),
     "a glob over the whole file system": (GOOD + "videos: {train: '/**/*'}\n", [":3:", "whole file system"]),

@@ -78,6 +78,15 @@ def test_set_is_above_every_recipe_setting(write_recipe) -> None:
     [
         (["--set", "kl.aa=1"], "error: --set kl.aa=1: unknown setting 'kl.aa'; did you mean kl.a"),
         (["--set", "a=1"], "error: --set a=1: unknown setting 'a'; did you mean kl.a?"),
+        (["--set", "videos.train=clips"], "error: --set videos.train=clips: unknown setting 'videos.train'; a recipe's "
+                                          "videos: block writes the setting env.videos, which --set takes as env.videos=VALUE"),
+        (["--set", "videos.eval=clips"], "error: --set videos.eval=clips: unknown setting 'videos.eval'; a recipe's "
+                                         "videos: block writes the setting env.eval_videos"),
+        (["--set", "budget.batch_size=8"], "error: --set budget.batch_size=8: unknown setting 'budget.batch_size'; "
+                                           "a recipe's budget: block writes the setting schedule.batch_size"),
+        (["--set", "overrides.kl.a=1"], "error: --set overrides.kl.a=1: unknown setting 'overrides.kl.a'; "
+                                        "a recipe's overrides: block writes the setting kl.a"),
+        (["--set", "budget.batch_sise=8"], "error: --set budget.batch_sise=8: unknown setting 'budget.batch_sise'; did you mean"),
         (["--set", "kl.a"], "error: --set expects KEY=VALUE, got 'kl.a'"),
         (["--set", "kl.a=abc"], "error: --set kl.a=abc: Input should be a valid number"),
         (["--set", "seed=3"], "error: --set seed: set by --seeds, not by --set"),
