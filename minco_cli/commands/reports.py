@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from minco_cli.commands.messages import print_error
+from minco_cli.commands.results_root import ResultsArgument, ResultsOption, results_root
 from minco_cli.reports import (
     BadSelectionError,
     Band,
@@ -47,7 +48,6 @@ MAX_LISTED_SKIPS = 20
 
 Report = TypeVar("Report")
 
-ResultsArgument = Annotated[Path, typer.Argument(help="results root written by `minco run` (default: results)")]
 AtOption = Annotated[
     int | None,
     typer.Option("--at", min=0, help="final = the eval at or nearest before this env step (k = 1 unless --last)"),
@@ -71,7 +71,8 @@ TaskOption = Annotated[list[str] | None, typer.Option("--task", help="only this 
 
 
 def table_command(
-    results: ResultsArgument = Path("results"),
+    results_argument: ResultsArgument = None,
+    results_option: ResultsOption = None,
     table_format: Annotated[TableFormat, typer.Option("--format", "-f", help="output format")] = TableFormat.terminal,
     at: AtOption = None,
     last: LastOption = None,
@@ -89,6 +90,7 @@ def table_command(
     ] = False,
 ) -> None:
     """Table I (tasks x methods, mean ± std over seeds), ablations, Table II and aggregate statistics."""
+    results = results_root(results_argument, results_option)
     errors = Console(stderr=True, soft_wrap=True)
     if long and table_format is not TableFormat.csv:
         _fail("--long needs --format csv", 2)
@@ -130,7 +132,8 @@ def table_command(
 
 
 def plot_command(
-    results: ResultsArgument = Path("results"),
+    results_argument: ResultsArgument = None,
+    results_option: ResultsOption = None,
     kind: Annotated[PlotKind, typer.Option("--kind", "-k", help="which figure")] = PlotKind.curves,
     out: Annotated[Path, typer.Option("--out", help="directory for the PNG/PDF (and GIF) files")] = Path("out/figures"),
     task: TaskOption = None,
@@ -147,6 +150,7 @@ def plot_command(
     bootstrap_reps: RepsOption = DEFAULT_BOOTSTRAP_REPS,
 ) -> None:
     """Figures in the paper's style: curves, ablation, hparams (a/b/c sweeps), conflict, probe, profile."""
+    results = results_root(results_argument, results_option)
     errors = Console(stderr=True, soft_wrap=True)
     style = CurveStyle(band, smooth, bootstrap_reps)
     spec = FinalSpec(at_step=at, last_k=last)

@@ -20,6 +20,8 @@ from rich.markup import escape
 from rich.table import Table
 
 from minco_cli.commands.messages import print_error
+from minco_cli.commands.results_root import ResultsArgument, results_root
+from minco_cli.commands.results_root import ResultsOption as ResultsRootOption
 from minco_cli.runner.ablate import DEFAULT_ABLATION_RECIPE, ablation
 from minco_cli.runner.api import ExitCode, RunOptions, RunResult, known_states, plan, run_grid
 from minco_cli.runner.bench import BUSY_GOAL, OVERHEAD_GOAL_S, bench_runner
@@ -255,7 +257,8 @@ _STATE_COLOURS = {"done": "green", "failed": "red", "running": "cyan", "stale": 
 
 
 def status_command(
-    results: Annotated[Path, typer.Argument(help="results root")] = Path("results"),
+    results_argument: ResultsArgument = None,
+    results_option: ResultsRootOption = None,
     recipe: Annotated[str | None, typer.Option(help="only the jobs of this recipe (by name)")] = None,
     stale_after: Annotated[float, typer.Option(
         min=0.0, help="seconds without a runner heartbeat after which a running job is shown as stale")] = 60.0,
@@ -265,6 +268,7 @@ def status_command(
     Exit code 1 when some job failed. ``stale`` marks a running job whose runner is gone: the next
     ``minco run`` takes it over.
     """
+    results = results_root(results_argument, results_option)
     try:
         statuses = job_statuses(results, recipe, stale_after_s=stale_after)
     except _BAD_INPUT as error:
@@ -283,13 +287,15 @@ def status_command(
 
 
 def clean_command(
-    results: Annotated[Path, typer.Argument(help="results root")] = Path("results"),
+    results_argument: ResultsArgument = None,
+    results_option: ResultsRootOption = None,
     replay: Annotated[bool, typer.Option("--replay", help="delete the replay of every finished run")] = False,
     checkpoints: Annotated[bool, typer.Option(
         "--checkpoints", help="delete the checkpoints of every finished run")] = False,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="say what would be deleted; delete nothing")] = False,
 ) -> None:
     """Free disk: the replay and/or checkpoints of finished runs (metrics, configs and logs stay)."""
+    results = results_root(results_argument, results_option)
     if not (replay or checkpoints):
         raise _fail(CommandLineError("say what to delete: --replay and/or --checkpoints"))
     try:

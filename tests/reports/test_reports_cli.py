@@ -92,3 +92,15 @@ def test_plot_with_nothing_to_draw_exits_1(
 def test_plot_unknown_task_exits_2(cli: typer.Typer, runner: CliRunner, small_root: Path, tmp_path: Path) -> None:
     result = runner.invoke(cli, ["plot", str(small_root), "--kind", "curves", "--task", "cheetah-run"])
     assert result.exit_code == 2 and "no runs of task cheetah-run" in result.output
+
+
+def test_the_results_root_is_also_taken_as_an_option(cli: typer.Typer, runner: CliRunner, small_root: Path,
+                                                      tmp_path: Path) -> None:
+    options = ["--format", "csv", "--last", "1", "--bootstrap-reps", "200"]
+    as_argument = runner.invoke(cli, ["table", str(small_root), *options])
+    as_option = runner.invoke(cli, ["table", "--results", str(small_root), *options])
+    assert as_argument.exit_code == 0 and "925" in as_argument.stdout
+    assert as_option.exit_code == 0 and as_option.stdout == as_argument.stdout
+    for command in ("table", "plot"):
+        both = runner.invoke(cli, [command, str(small_root), "--results", str(tmp_path / "other")])
+        assert both.exit_code == 2 and f"two results roots: {small_root} and --results {tmp_path / 'other'}" in both.output

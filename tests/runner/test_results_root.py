@@ -62,6 +62,15 @@ def test_a_file_given_as_results_is_bad_input(recipe: Path, tmp_path: Path, dry_
     assert results.read_text() == "keep me"
 
 
+def test_status_takes_the_root_as_its_argument_or_as_results_like_run(recipe: Path, tmp_path: Path) -> None:
+    results = tmp_path / "results"
+    assert _run(recipe, results)[0] == 0
+    cli = CliRunner(env={"COLUMNS": "300"})
+    as_argument, as_option = (cli.invoke(app, ["status", *args]) for args in ([str(results)], ["--results", str(results)]))
+    assert as_argument.exit_code == 0 and "2 done" in as_argument.output
+    assert as_option.exit_code == 0 and as_option.output == as_argument.output
+
+
 def test_a_corrupt_queue_is_bad_input_for_run_dry_run_and_status(recipe: Path, tmp_path: Path) -> None:
     results = tmp_path / "results"
     results.mkdir()

@@ -33,7 +33,7 @@ def test_clean_removes_only_what_was_asked_of_finished_runs(tmp_path: Path) -> N
     assert done.exit_code == 0 and "1 directory of finished runs, freed" in done.output
     assert not (finished / "replay").exists() and (finished / "checkpoint").exists()
     assert (finished / "metrics.jsonl").exists() and (unfinished / "replay").exists()
-    both = cli.invoke(app, ["clean", str(tmp_path), "--replay", "--checkpoints"])
+    both = cli.invoke(app, ["clean", "--results", str(tmp_path), "--replay", "--checkpoints"])
     assert both.exit_code == 0 and "1 directory of finished runs" in both.output
     assert sorted(path.name for path in finished.iterdir()) == ["config.json", "metrics.jsonl", "summary.json"]
     assert (unfinished / "checkpoint").exists()
@@ -53,3 +53,5 @@ def test_clean_needs_to_be_told_what_to_delete(tmp_path: Path) -> None:
     assert outcome.exit_code == 2 and "say what to delete: --replay and/or --checkpoints" in outcome.output
     missing = cli.invoke(app, ["clean", str(tmp_path / "nothing"), "--replay"])
     assert missing.exit_code == 2 and "no results root at" in missing.output
+    two = cli.invoke(app, ["clean", str(tmp_path), "--results", str(tmp_path / "nothing"), "--replay"])
+    assert two.exit_code == 2 and "two results roots" in two.output
