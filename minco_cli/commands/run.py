@@ -61,7 +61,7 @@ SetOption = Annotated[list[str], typer.Option(
     "--set", help="KEY=VALUE for every job, above every recipe setting (repeatable; any key of `minco config`)")]
 TasksOption = Annotated[list[str], typer.Option(
     help="only these tasks (repeat or comma-separate; short names such as walker-walk work)")]
-SeedsOption = Annotated[list[str], typer.Option(help="only these seeds (repeat or comma-separate; may be new ones)")]
+SeedsOption = Annotated[list[str], typer.Option(help="only these seeds (repeat or comma-separate; ranges such as 0-4; may be new ones)")]
 
 _BAD_INPUT = (RecipeError, CommandLineError, FileNotFoundError, UnsafePathError, ResultsRootError)
 

@@ -77,10 +77,12 @@ def ablation(
     ``seeds`` may name seeds the recipe does not list; ``tasks`` must be among the recipe's (short
     names accepted).
     """
-    unknown = [component for component in (*drop, *add) if component not in COMPONENTS]
+    # the components come from the command line, not the recipe: the error names the option
+    unknown = [f"--{flag} {component}" for flag, components in (("drop", drop), ("add", add))
+               for component in components if component not in COMPONENTS]
     if unknown or not (drop or add):
-        raise recipe.error([Problem(("toggles",), f"--drop takes one or more of {', '.join(COMPONENTS)} (so does --add), "
-                                                  f"got {', '.join(unknown) or 'nothing'}")])
+        what = f"{', '.join(unknown)}: not a component" if unknown else "nothing to ablate"
+        raise CommandLineError(f"{what}; --drop (and --add) take one or more of {', '.join(COMPONENTS)}")
     entry = _base_entry(recipe, base)
     problems = _variant_problems(entry, drop, add)
     if problems:

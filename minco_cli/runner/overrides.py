@@ -24,7 +24,7 @@ from minco_cli.envs import list_tasks
 from minco_cli.trainer.config import ConfigError, RunConfig, set_dotted
 
 from .expand import Grid, expand
-from .recipe import _RESERVED_KEYS, VIDEO_KEYS, Recipe, RecipeError, _RecipeLoader
+from .recipe import _RESERVED_KEYS, DEFAULT_MAX_JOBS, SEED_MAX, VIDEO_KEYS, Recipe, RecipeError, _RecipeLoader
 
 _SET_LOCATION = "--set"
 
@@ -137,17 +137,33 @@ def parse_assignments(assignments: Sequence[str], *, reserved: Mapping[str, str]
 
 
 def parse_seeds(values: Iterable[str]) -> list[int]:
-    """``--seeds 0,3 --seeds 7`` -> ``[0, 3, 7]`` (seeds need not be in the recipe)."""
-    seeds = []
+    """``--seeds 0,3 --seeds 7`` -> ``[0, 3, 7]``; ``--seeds 0-4`` -> ``[0, 1, 2, 3, 4]`` (need not be the recipe's)."""
+    seeds: list[int] = []
     for text in split_values(values):
-        try:
-            seed = int(text)
-        except ValueError:
-            raise CommandLineError(f"--seeds takes integers, got {text!r}") from None
-        if seed < 0:
-            raise CommandLineError(f"--seeds: {seed} is negative")
-        seeds.append(seed)
+        seeds += _seeds_of(text)
     return list(dict.fromkeys(seeds))
+
+
+def _seeds_of(text: str) -> list[int]:
+    """The seeds of one ``--seeds`` value: ``7``, or an inclusive range ``0-4``."""
+    first, dash, last = text.partition("-")
+    if dash and first.isdigit() and last.isdigit():
+        start, stop = int(first), int(last)
+        if stop < start:
+            raise CommandLineError(f"--seeds {text}: the range ends before it starts")
+        if stop - start + 1 > DEFAULT_MAX_JOBS:
+            raise CommandLineError(f"--seeds {text}: more than {DEFAULT_MAX_JOBS:,} seeds")
+        seeds = list(range(start, stop + 1))
+    else:
+        try:
+            seeds = [int(text)]
+        except ValueError:
+            raise CommandLineError(f"--seeds takes integers or ranges such as 0-4, got {text!r}") from None
+        if seeds[0] < 0:
+            raise CommandLineError(f"--seeds: {seeds[0]} is negative")
+    if seeds[-1] > SEED_MAX:
+        raise CommandLineError(f"--seeds {text}: a seed must be at most {SEED_MAX}")
+    return seeds
 
 
 def short_task_name(task: str) -> str:

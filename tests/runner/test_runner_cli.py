@@ -58,6 +58,9 @@ def test_set_and_filters_narrow_the_grid_and_enter_the_hash(write_recipe, tmp_pa
     selected = plan(recipe, parse_selection([], methods=["dreamer"], tasks=["reach"], seeds=["1,7"]))[1].jobs
     assert [(job.method, job.task, job.seed) for job in selected] == [("dreamer", "toy:reach", 1), ("dreamer", "toy:reach", 7)]
     assert selected[0].hash == full[("dreamer", 1)]
+    ranged = plan(recipe, parse_selection([], methods=["dreamer"], seeds=["2-4", "0,3"]))[1].jobs
+    assert [job.seed for job in ranged] == [2, 3, 4, 0]  # a range is inclusive; a seed given twice runs once
+    assert [job.hash for job in ranged][:1] == [full[("dreamer", 2)]]
     changed = plan(recipe, parse_selection(["kl.c=0.5"], seeds=["0"]))[1].jobs
     assert [job.config["kl"]["c"] for job in changed] == [0.5, 0.5]
     assert all(job.hash != full[(job.method, job.seed)] for job in changed)
@@ -92,7 +95,11 @@ def test_set_is_above_every_recipe_setting(write_recipe) -> None:
         (["--set", "seed=3"], "error: --set seed: set by --seeds, not by --set"),
         (["--tasks", "rech"], "error: --tasks rech: unknown task; did you mean toy:reach?"),
         (["--methods", "minko"], "error: --methods minko: not a method of recipe r; did you mean minco?"),
-        (["--seeds", "one"], "error: --seeds takes integers, got 'one'"),
+        (["--seeds", "one"], "error: --seeds takes integers or ranges such as 0-4, got 'one'"),
+        (["--seeds", "-2"], "error: --seeds: -2 is negative"),
+        (["--seeds", "4-1"], "error: --seeds 4-1: the range ends before it starts"),
+        (["--seeds", "0-99999999"], "error: --seeds 0-99999999: more than 10,000 seeds"),
+        (["--seeds", "2147483648"], "error: --seeds 2147483648: a seed must be at most 2147483647"),
     ],
 )
 def test_command_line_mistakes_are_reported_as_such(write_recipe, tmp_path: Path, options: list[str], message: str) -> None:
@@ -194,7 +201,9 @@ def test_ablate_runs_only_the_missing_variants(write_recipe, tmp_path: Path) -> 
     again = cli.invoke(app, ["ablate", "--drop", "tvd", "--recipe", str(recipe), *job])
     assert "2 already done, 0 new" in again.output
     bad = cli.invoke(app, ["ablate", "--drop", "lstm", "--recipe", str(recipe)])
-    assert bad.exit_code == 2 and "--drop takes one or more of simsiam, tvd, inv" in bad.output
+    assert bad.exit_code == 2 and bad.output.startswith("error: --drop lstm: not a component; --drop (and --add) take "
+                                                        "one or more of simsiam, tvd, inv")
+    assert str(recipe) not in bad.output  # the mistake is on the command line, not in the recipe
 
 
 def test_ablate_does_not_add_a_component_the_base_lacks(write_recipe, tmp_path: Path) -> None:

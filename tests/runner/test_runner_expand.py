@@ -11,6 +11,7 @@ import pytest
 from minco_cli.runner import expand as expand_module
 from minco_cli.runner.ablate import ablation
 from minco_cli.runner.expand import config_hash, expand
+from minco_cli.runner.overrides import CommandLineError
 from minco_cli.runner.paths import REPO_ROOT, shipped_recipes
 from minco_cli.runner.recipe import RecipeError, load_recipe
 from minco_cli.trainer.presets import TABLE_II
@@ -133,8 +134,12 @@ def test_ablation_derives_variants_with_the_recipe_settings(write_recipe) -> Non
     assert no_tvd["schedule"] == "constant"
     with pytest.raises(RecipeError, match="base method 'mico' is not in the recipe"):
         ablation(load_recipe(path), ["tvd"], base="mico")
-    with pytest.raises(RecipeError, match="--drop takes one or more of"):
+    with pytest.raises(CommandLineError, match="^--drop tv: not a component; --drop \\(and --add\\) take one or more of simsiam, tvd, inv$"):
         ablation(load_recipe(path), ["tv"])
+    with pytest.raises(CommandLineError, match="^--add lstm: not a component"):
+        ablation(load_recipe(path), ["tvd"], add=["lstm"])
+    with pytest.raises(CommandLineError, match="^nothing to ablate; --drop"):
+        ablation(load_recipe(path), [])
 
 
 def _load_shipped(path: Path):
