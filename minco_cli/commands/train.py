@@ -27,8 +27,8 @@ from minco_cli.runner.expand import Job, config_hash
 from minco_cli.runner.overrides import CommandLineError, full_task_id, parse_assignments, short_task_name
 from minco_cli.runner.recipe import task_directory
 from minco_cli.runner.tracking import TrackingSettings, effective_wandb_mode, package_installed, tracked
-from minco_cli.trainer.config import ConfigError, RunConfig
-from minco_cli.trainer.errors import TrainingError
+from minco_cli.trainer.config import ConfigError, RunConfig, config_from_dict
+from minco_cli.trainer.errors import ConfigMismatchError, TrainingError
 from minco_cli.trainer.presets import PRESETS, TABLE_II, resolve_config
 
 __all__ = ["bench_trainer_command", "config_command", "parse_assignments", "presets_command", "train_command"]
@@ -36,9 +36,29 @@ __all__ = ["bench_trainer_command", "config_command", "parse_assignments", "pres
 console = Console()
 
 
-def _resolve(method: str, task: str, seed: int, assignments: list[str]) -> RunConfig:
-    """The config of METHOD on TASK with the ``--set`` overrides, its video sources checked."""
-    config = resolve_config(method, full_task_id(task, "--task"), seed, parse_assignments(assignments))
+def _resolve(method: str | None, task: str | None, seed: int | None, assignments: list[str]) -> RunConfig:
+    """The config of METHOD on TASK (``minco`` on ``toy:reach``, seed 0, where not given) with the ``--set`` overrides."""
+    config = resolve_config(method or "minco", full_task_id(task or "toy:reach", "--task"), seed or 0,
+                            parse_assignments(assignments))
+    return _videos_checked(config)
+
+
+def _stored_config(path: Path) -> RunConfig:
+    """The config a run directory was started with, to resume it as it was."""
+    try:
+        tree = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ConfigError(f"{path}: not a readable run config ({error})") from None
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{path}: not a run config (a JSON object)")
+    try:
+        config = config_from_dict(tree)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: {error}") from None
+    return _videos_checked(config)
+
+
+def _videos_checked(config: RunConfig) -> RunConfig:
     for source in (config.env.videos, config.env.eval_videos):
         if source is not None:
             check_video_source(source)
@@ -66,12 +86,15 @@ def _fail(error: Exception, code: int = 2) -> typer.Exit:
 
 
 def train_command(
-    task: Annotated[str, typer.Option(help="task id, e.g. dmc_distracted:walker-walk, or a short name such as reach "
-                                           "(see `minco envs list`)")] = "toy:reach",
-    method: Annotated[str, typer.Option(help="method preset (see `minco presets`)")] = "minco",
-    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    task: Annotated[str | None, typer.Option(
+        help="task id, e.g. dmc_distracted:walker-walk, or a short name such as reach (see `minco envs list`) "
+             "[default: toy:reach]", show_default=False)] = None,
+    method: Annotated[str | None, typer.Option(
+        help="method preset (see `minco presets`) [default: minco]", show_default=False)] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed [default: 0]", show_default=False)] = None,
     run_dir: Annotated[
-        Path | None, typer.Option(help="run directory, resumed if it holds a checkpoint (default: results/train/METHOD/TASK/seedS)")
+        Path | None, typer.Option(help="run directory, resumed if it holds a checkpoint (default: "
+                                       "results/train/METHOD/TASK/seedS); given alone, it resumes with its own config")
     ] = None,
     set_: Annotated[list[str], typer.Option("--set", help="override a setting, KEY=VALUE (repeatable), e.g. --set kl.a=8e-6")] = [],
     log_every: Annotated[float, typer.Option(
@@ -79,19 +102,28 @@ def train_command(
     wandb: Annotated[str, typer.Option(help="W&B logging: off, offline or online (needs the wandb package)")] = "off",
     tensorboard: Annotated[bool, typer.Option(help="also write TensorBoard event files to RUN_DIR/tensorboard/")] = False,
 ) -> None:
-    """Train one agent in RUN_DIR (resuming it if it holds a checkpoint) and print its summary."""
+    """Train one agent in RUN_DIR (resuming it if it holds a checkpoint) and print its summary.
+
+    ``minco train --run-dir DIR`` with no --method, --task, --seed or --set resumes the run in DIR
+    with the config it was started with (its ``config.json``).
+    """
+    resume_as_is = (run_dir is not None and (run_dir / "config.json").is_file()
+                    and not set_ and (method, task, seed) == (None, None, None))
     try:
-        config = _resolve(method, task, seed, set_)
+        config = _stored_config(run_dir / "config.json") if resume_as_is else _resolve(method, task, seed, set_)
         tracking = _tracking(wandb, tensorboard)
     except (ConfigError, CommandLineError, VideoSourceError) as error:
         raise _fail(error) from None
-    directory = run_dir or Path("results") / "train" / method / task_directory(config.env.task) / f"seed{seed}"
-    job = Job(recipe="train", method=method, preset=method, task=config.env.task, seed=seed, variables={},
-              config=config.to_dict(), hash=config_hash(config.to_dict()), run_dir=str(directory))
+    directory = run_dir or Path("results") / "train" / config.method / task_directory(config.env.task) / f"seed{config.seed}"
+    job = Job(recipe="train", method=config.method, preset=config.method, task=config.env.task, seed=config.seed,
+              variables={}, config=config.to_dict(), hash=config_hash(config.to_dict()), run_dir=str(directory))
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tracked(job, tracking, directory):
             summary = train_with_progress(config, directory, log_every)
+    except ConfigMismatchError as error:
+        raise _fail(ConfigMismatchError(f"{error}, or give `minco train --run-dir {directory}` alone to resume it "
+                                        "with its own config"), 2) from None
     except (ConfigError, TrainingError) as error:
         # the directory must not pass for a run: the reports skip it, a retry removes the mark and resumes
         write_failed_summary(directory, job.config, error)

@@ -31,7 +31,7 @@ from minco_cli.envs import make_env
 
 from .agent import Agent, PolicyState
 from .config import EXECUTION_SETTINGS, UNHASHED_SETTINGS, ConfigError, RunConfig, config_from_dict, total_frames
-from .errors import TrainingError
+from .errors import ConfigMismatchError, TrainingError
 from .prefetch import prefetch_enabled, round_batches
 from .replay import SequenceReplay
 from .retention import release_after_session
@@ -390,7 +390,7 @@ def _write_or_check_config(config: RunConfig, path: Path) -> None:
             return
         changed = sorted(key for key in _changed_keys(existing, config.to_dict()) if key not in UNHASHED_SETTINGS + EXECUTION_SETTINGS)
         if changed:
-            raise ConfigError(
+            raise ConfigMismatchError(
                 f"{path.parent} already holds a run with a different config (differs in: {', '.join(changed)}); "
                 "use another run directory"
             )

@@ -51,6 +51,26 @@ def test_cli_train_config_and_presets(tmp_path, tiny_overrides):
     assert result.exit_code == 0 and "minco-no-tvd" in result.output and "walker-run" in result.output
 
 
+def test_cli_train_given_only_a_run_directory_resumes_it_with_its_own_config(tiny_config, tmp_path):
+    config = tiny_config("dreamer")
+    run_dir = tmp_path / "run"
+    train(config, run_dir, stop_at_env_step=40)  # stopped part-way: checkpoint, no summary
+    started_with = (run_dir / "config.json").read_text()
+    assert not (run_dir / "summary.json").exists()
+    runner = CliRunner()
+    other = runner.invoke(app, ["train", "--run-dir", str(run_dir), "--seed", "0"])  # minco, the default method
+    assert other.exit_code == 2
+    assert "differs in: " in other.output and "alone to resume it with its own config" in " ".join(other.output.split())
+    resumed = runner.invoke(app, ["train", "--run-dir", str(run_dir)])
+    assert resumed.exit_code == 0, resumed.output
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "done" and summary["env_steps"] == config.schedule.total_env_steps
+    assert (run_dir / "config.json").read_text() == started_with
+    (run_dir / "config.json").write_text('{"kl": {"a": "x"}}')
+    broken = runner.invoke(app, ["train", "--run-dir", str(run_dir)])
+    assert broken.exit_code == 2 and "config.json: kl.a: Input should be a valid number" in " ".join(broken.output.split())
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
