@@ -42,6 +42,11 @@ def _assert_bad_input(args: list[str], message: str) -> None:
         (["train", "--set", "env.videos=no/such/clips"], "no videos at no/such/clips: no such file or directory"),
         (["train", "--set", "env.videos=no/such/*.mp4"], "video glob 'no/such/*.mp4' matches no files"),
         (["train", "--task", "rech"], "--task rech: unknown task; did you mean toy:reach?"),
+        # a dm-control task that `minco envs list` does not list: a short name cannot say which suite
+        (["train", "--task", "finger-spin"], "--task finger-spin: not a listed task, so give its suite: "
+                                             "dmc:finger-spin or dmc_distracted:finger-spin"),
+        (["config", "minco", "cartpole-balance"], "TASK cartpole-balance: not a listed task, so give its suite: "
+                                                  "dmc:cartpole-balance or dmc_distracted:cartpole-balance"),
         (["train", "--set", "kl.aa=1"], "--set kl.aa=1: unknown setting 'kl.aa'; did you mean kl.a"),
         (["config", "minco", "reach", "--set", "c=1"], "--set c=1: unknown setting 'c'; did you mean kl.c?"),
         (["bench", "trainer", "--device", "gpu"], "--device must be auto, cpu or cuda, got 'gpu'"),

@@ -42,6 +42,13 @@ def tasks_with_short_name(name: str) -> list[str]:
     return [task for task in list_tasks() if task.partition(":")[2] == name]
 
 
+def unlisted_task_ids(name: str) -> list[str]:
+    """``suite:name`` for every suite that takes ``name`` without listing it (``cartpole-balance`` ->
+    ``dmc:cartpole-balance``, ``dmc_distracted:cartpole-balance``): a short name stands for listed tasks only."""
+    return [f"{suite}:{name}" for suite in SUITE_MODULES
+            if name not in _suite_module(suite).TASKS and getattr(_suite_module(suite), "accepts", lambda task: False)(name)]
+
+
 def expand_short_task_id(name: str) -> str:
     """``reach`` -> ``toy:reach`` when exactly one task has that short name; anything else unchanged."""
     if ":" in name:

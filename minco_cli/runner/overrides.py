@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from minco_cli.envs import list_tasks
+from minco_cli.envs.registry import unlisted_task_ids
 from minco_cli.trainer.config import ConfigError, RunConfig, set_dotted
 
 from .expand import Grid, expand
@@ -190,7 +191,12 @@ def resolve_task(name: str, known: Sequence[str], option: str) -> str:
 def full_task_id(task: str, option: str) -> str:
     """``reach`` -> ``toy:reach`` when one task of ``minco envs list`` has that short name; ids with a
     suite (``dmc:finger-spin``) pass unchanged, for the suite to check."""
-    return task if ":" in task else resolve_task(task, list_tasks(), option)
+    if ":" in task:
+        return task
+    unlisted = unlisted_task_ids(task)
+    if unlisted:
+        raise CommandLineError(f"{option} {task}: not a listed task, so give its suite: {' or '.join(unlisted)}")
+    return resolve_task(task, list_tasks(), option)
 
 
 def _pick_methods(recipe: Recipe, wanted: Sequence[str]) -> list[Any]:
