@@ -65,6 +65,9 @@ def parse_task_id(task_id: str) -> tuple[str, str]:
         accepts = getattr(module, "accepts", None)
         if task in module.TASKS or (accepts is not None and accepts(task)):
             return suite, task
+    unlisted = [] if sep else unlisted_task_ids(task_id)
+    if unlisted:
+        raise UnknownTaskError(f"unknown task id {task_id!r}: not a listed task, so give its suite: {' or '.join(unlisted)}")
     known = list_tasks()
     close = difflib.get_close_matches(task_id, known, n=5, cutoff=0.4)
     hint = f" Did you mean: {', '.join(close)}?" if close else ""

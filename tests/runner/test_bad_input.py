@@ -42,6 +42,9 @@ CORPUS: dict[str, tuple[str | bytes, list[str]]] = {
     "deeply nested list": (GOOD + "description: " + "[" * 3000 + "]" * 3000 + "\n", [":3:", "nested deeper than"]),
     "action repeat 0": (GOOD + "overrides:\n  env.action_repeat: 0\n", [":4:", "overrides.env.action_repeat", ">= 1"]),
     "seed of 10^29": (GOOD + f"seeds: [{10**29}]\n", [":3:", "seeds[0]", "2147483647"]),
+    "an unlisted dm-control task by its short name": ("methods: [minco]\ntasks: [cartpole-balance]\n",
+                                                      [":2:", "tasks[0]", "not a listed task, so give its suite: "
+                                                       "dmc:cartpole-balance or dmc_distracted:cartpole-balance"]),
     "rich markup in a task id": ("methods: [minco]\ntasks: ['toy:[/red]']\n", [":2:", "tasks[0]", "[/red]"]),
     # unbounded time or memory before
     "alias bomb": (GOOD + "overrides:\n  env.options:\n" + _alias_levels(9, 9, "    "),
