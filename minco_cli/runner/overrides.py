@@ -25,7 +25,7 @@ from minco_cli.envs.registry import unlisted_task_ids
 from minco_cli.trainer.config import ConfigError, RunConfig, set_dotted
 
 from .expand import Grid, expand
-from .recipe import _RESERVED_KEYS, DEFAULT_MAX_JOBS, SEED_MAX, VIDEO_KEYS, Recipe, RecipeError, _RecipeLoader
+from .recipe import _RESERVED_KEYS, DEFAULT_MAX_JOBS, SEED_MAX, VIDEO_KEYS, Recipe, RecipeError, _RecipeLoader, seed_range
 
 _SET_LOCATION = "--set"
 
@@ -147,24 +147,21 @@ def parse_seeds(values: Iterable[str]) -> list[int]:
 
 def _seeds_of(text: str) -> list[int]:
     """The seeds of one ``--seeds`` value: ``7``, or an inclusive range ``0-4``."""
-    first, dash, last = text.partition("-")
-    if dash and first.isdigit() and last.isdigit():
-        start, stop = int(first), int(last)
-        if stop < start:
-            raise CommandLineError(f"--seeds {text}: the range ends before it starts")
-        if stop - start + 1 > DEFAULT_MAX_JOBS:
-            raise CommandLineError(f"--seeds {text}: more than {DEFAULT_MAX_JOBS:,} seeds")
-        seeds = list(range(start, stop + 1))
-    else:
-        try:
-            seeds = [int(text)]
-        except ValueError:
-            raise CommandLineError(f"--seeds takes integers or ranges such as 0-4, got {text!r}") from None
-        if seeds[0] < 0:
-            raise CommandLineError(f"--seeds: {seeds[0]} is negative")
-    if seeds[-1] > SEED_MAX:
+    try:
+        seeds = seed_range(text, DEFAULT_MAX_JOBS)
+    except ValueError as error:
+        raise CommandLineError(f"--seeds {text}: {error}") from None
+    if seeds is not None:
+        return seeds
+    try:
+        seed = int(text)
+    except ValueError:
+        raise CommandLineError(f"--seeds takes integers or ranges such as 0-4, got {text!r}") from None
+    if seed < 0:
+        raise CommandLineError(f"--seeds: {seed} is negative")
+    if seed > SEED_MAX:
         raise CommandLineError(f"--seeds {text}: a seed must be at most {SEED_MAX}")
-    return seeds
+    return [seed]
 
 
 def short_task_name(task: str) -> str:

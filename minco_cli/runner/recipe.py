@@ -159,15 +159,34 @@ class RecipeSpec(_Strict):
     @field_validator("seeds", mode="before")
     @classmethod
     def _seeds_from_count(cls, value: Any, info: ValidationInfo) -> Any:
-        """``seeds: 5`` means seeds 0..4, a count no larger than ``resources.max_jobs``."""
+        """``seeds: 5`` means seeds 0..4 and ``seeds: 2-4`` seeds 2, 3, 4; either no more than ``resources.max_jobs``."""
+        resources = info.data.get("resources")
+        max_jobs = resources.max_jobs if isinstance(resources, Resources) else DEFAULT_MAX_JOBS
+        if isinstance(value, str):
+            seeds = seed_range(value, max_jobs)
+            return value if seeds is None else seeds  # any other string fails as a list
         # bool is an int in Python, so it is left to fail as a list
         if not isinstance(value, int) or isinstance(value, bool):
             return value
-        resources = info.data.get("resources")
-        max_jobs = resources.max_jobs if isinstance(resources, Resources) else DEFAULT_MAX_JOBS
         if not 1 <= value <= max_jobs:
             raise ValueError(f"a seed count must be 1 to resources.max_jobs = {max_jobs}, got {value}")
         return list(range(value))
+
+
+def seed_range(text: str, max_seeds: int) -> list[int] | None:
+    """``"2-4"`` -> ``[2, 3, 4]`` (inclusive); None where ``text`` is not ``A-B``; ValueError for a range
+    that ends before it starts, holds more than ``max_seeds`` seeds or goes past ``SEED_MAX``."""
+    first, dash, last = text.partition("-")
+    if not (dash and first.isdigit() and last.isdigit()):
+        return None
+    start, stop = int(first), int(last)
+    if stop < start:
+        raise ValueError("the range ends before it starts")
+    if stop - start + 1 > max_seeds:
+        raise ValueError(f"more than {max_seeds:,} seeds")
+    if stop > SEED_MAX:
+        raise ValueError(f"a seed must be at most {SEED_MAX}")
+    return list(range(start, stop + 1))
 
 
 _SECTIONS: dict[str, type[BaseModel]] = {"videos": Videos, "resources": Resources, "logging": Logging}

@@ -62,6 +62,8 @@ CORPUS: dict[str, tuple[str | bytes, list[str]]] = {
     # accepted though invalid before
     "negative seed": (GOOD + "seeds: [-1]\n", [":3:", "seeds[0]", "greater than or equal to 0"]),
     "negative seed count": (GOOD + "seeds: -3\n", [":3:", "seeds", "seed count"]),
+    "reversed seed range": (GOOD + "seeds: 4-1\n", [":3:", "seeds", "the range ends before it starts"]),
+    "seed range past max_jobs": (GOOD + "resources: {max_jobs: 3}\nseeds: 0-9\n", [":4:", "seeds", "more than 3 seeds"]),
     "negative budget": (GOOD + "budget: {total_env_steps: -5}\n", [":3:", "budget.total_env_steps", "greater than 0"]),
     "negative batch size": (GOOD + SHORT_BUDGET + "overrides: {schedule.batch_size: -4}\n",
                             [":4:", "overrides.schedule.batch_size", "greater than 0"]),

@@ -117,6 +117,12 @@ def test_a_random_job_is_not_repeated_for_each_value_of_a_setting_it_does_not_re
     assert kept.config["kl"]["a"] == 8e-5 and kept.hash == config_hash(kept.config)  # the first grid point's job, as hashed before
 
 
+def test_seeds_may_be_a_count_a_range_or_a_list(write_recipe) -> None:
+    for written, seeds in (("3", [0, 1, 2]), ("2-4", [2, 3, 4]), ("[7, 1]", [7, 1])):
+        recipe = load_recipe(write_recipe(f"methods: [minco]\ntasks: [toy:reach]\nseeds: {written}\n"))
+        assert recipe.spec.seeds == seeds, written
+
+
 def test_ablation_derives_variants_with_the_recipe_settings(write_recipe) -> None:
     path = write_recipe("""
         name: base
