@@ -27,7 +27,7 @@ from minco_cli.runner.expand import Job, config_hash
 from minco_cli.runner.overrides import CommandLineError, full_task_id, parse_assignments, short_task_name
 from minco_cli.runner.recipe import task_directory
 from minco_cli.runner.tracking import TrackingSettings, effective_wandb_mode, package_installed, tracked
-from minco_cli.trainer.config import ConfigError, RunConfig, config_from_dict
+from minco_cli.trainer.config import ConfigError, RunConfig
 from minco_cli.trainer.errors import ConfigMismatchError, TrainingError
 from minco_cli.trainer.presets import PRESETS, TABLE_II, resolve_config
 
@@ -43,19 +43,11 @@ def _resolve(method: str | None, task: str | None, seed: int | None, assignments
     return _videos_checked(config)
 
 
-def _stored_config(path: Path) -> RunConfig:
+def _stored_config(run_dir: Path) -> RunConfig:
     """The config a run directory was started with, to resume it as it was."""
-    try:
-        tree = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ConfigError(f"{path}: not a readable run config ({error})") from None
-    if not isinstance(tree, dict):
-        raise ConfigError(f"{path}: not a run config (a JSON object)")
-    try:
-        config = config_from_dict(tree)
-    except ConfigError as error:
-        raise ConfigError(f"{path}: {error}") from None
-    return _videos_checked(config)
+    from minco_cli.trainer.run import load_run_config  # imports torch; training follows
+
+    return _videos_checked(load_run_config(run_dir))
 
 
 def _videos_checked(config: RunConfig) -> RunConfig:
@@ -110,7 +102,7 @@ def train_command(
     resume_as_is = (run_dir is not None and (run_dir / "config.json").is_file()
                     and not set_ and (method, task, seed) == (None, None, None))
     try:
-        config = _stored_config(run_dir / "config.json") if resume_as_is else _resolve(method, task, seed, set_)
+        config = _stored_config(run_dir) if resume_as_is else _resolve(method, task, seed, set_)
         tracking = _tracking(wandb, tensorboard)
     except (ConfigError, CommandLineError, VideoSourceError) as error:
         raise _fail(error) from None

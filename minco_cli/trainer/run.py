@@ -375,12 +375,20 @@ def _finished_summary(path: Path) -> dict[str, Any] | None:
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
-    """The config a run directory was trained with."""
+    """The config a run directory was trained with; a ConfigError naming the file where it cannot be read."""
     path = Path(run_dir) / "config.json"
     try:
-        return config_from_dict(json.loads(path.read_text()))
+        tree = json.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path} does not exist: not a run directory") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ConfigError(f"{path}: not a readable run config ({error})") from None
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{path}: not a run config (a JSON object)")
+    try:
+        return config_from_dict(tree)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: {error}") from None
 
 
 def _write_or_check_config(config: RunConfig, path: Path) -> None:
