@@ -42,11 +42,19 @@ def tasks_with_short_name(name: str) -> list[str]:
     return [task for task in list_tasks() if task.partition(":")[2] == name]
 
 
-def unlisted_task_ids(name: str) -> list[str]:
-    """``suite:name`` for every suite that takes ``name`` without listing it (``cartpole-balance`` ->
-    ``dmc:cartpole-balance``, ``dmc_distracted:cartpole-balance``): a short name stands for listed tasks only."""
-    return [f"{suite}:{name}" for suite in SUITE_MODULES
-            if name not in _suite_module(suite).TASKS and getattr(_suite_module(suite), "accepts", lambda task: False)(name)]
+def _takes(module: ModuleType, task: str) -> bool:
+    """Whether a suite module has ``task``: listed in ``TASKS``, or taken by its ``accepts`` (dm-control's)."""
+    accepts = getattr(module, "accepts", None)
+    return task in module.TASKS or (accepts is not None and accepts(task))
+
+
+def unlisted_task_hint(name: str) -> str | None:
+    """Where ``name`` is a task that suites take without listing it (``cartpole-balance``, which
+    dm-control has), the ids to give instead, as a message; else None. A short name stands for
+    listed tasks only."""
+    unlisted = [f"{suite}:{name}" for suite in SUITE_MODULES
+                if name not in _suite_module(suite).TASKS and _takes(_suite_module(suite), name)]
+    return f"not a listed task, so give its suite: {' or '.join(unlisted)}" if unlisted else None
 
 
 def expand_short_task_id(name: str) -> str:
@@ -60,14 +68,11 @@ def expand_short_task_id(name: str) -> str:
 def parse_task_id(task_id: str) -> tuple[str, str]:
     """Split ``suite:task`` and check it exists; raise :class:`UnknownTaskError` otherwise."""
     suite, sep, task = task_id.partition(":")
-    if sep and suite in SUITE_MODULES:
-        module = _suite_module(suite)
-        accepts = getattr(module, "accepts", None)
-        if task in module.TASKS or (accepts is not None and accepts(task)):
-            return suite, task
-    unlisted = [] if sep else unlisted_task_ids(task_id)
+    if sep and suite in SUITE_MODULES and _takes(_suite_module(suite), task):
+        return suite, task
+    unlisted = None if sep else unlisted_task_hint(task_id)
     if unlisted:
-        raise UnknownTaskError(f"unknown task id {task_id!r}: not a listed task, so give its suite: {' or '.join(unlisted)}")
+        raise UnknownTaskError(f"unknown task id {task_id!r}: {unlisted}")
     known = list_tasks()
     close = difflib.get_close_matches(task_id, known, n=5, cutoff=0.4)
     hint = f" Did you mean: {', '.join(close)}?" if close else ""

@@ -21,7 +21,7 @@ from typing import Any
 import yaml
 
 from minco_cli.envs import list_tasks
-from minco_cli.envs.registry import unlisted_task_ids
+from minco_cli.envs.registry import unlisted_task_hint
 from minco_cli.trainer.config import ConfigError, RunConfig, set_dotted
 
 from .expand import Grid, expand
@@ -190,9 +190,9 @@ def full_task_id(task: str, option: str) -> str:
     suite (``dmc:finger-spin``) pass unchanged, for the suite to check."""
     if ":" in task:
         return task
-    unlisted = unlisted_task_ids(task)
+    unlisted = unlisted_task_hint(task)
     if unlisted:
-        raise CommandLineError(f"{option} {task}: not a listed task, so give its suite: {' or '.join(unlisted)}")
+        raise CommandLineError(f"{option} {task}: {unlisted}")
     return resolve_task(task, list_tasks(), option)
 
 
