@@ -207,6 +207,8 @@ def bench_trainer_command(
 ) -> None:
     """Seconds per gradient step and per action for each method, and the hours a 1M-step run would take."""
     from minco_cli.trainer.bench import time_trainer  # imports torch
+    from minco_cli.trainer.bench_floor import MatmulRateSampler
+    from minco_cli.trainer.run import resolve_device
 
     if device not in ("auto", "cpu", "cuda"):
         raise _fail(CommandLineError(f"--device must be auto, cpu or cuda, got {device!r}"))
@@ -220,12 +222,16 @@ def bench_trainer_command(
         _bench_against(against, methods, precision, allocators, rounds, threads, device)
         return
     try:
-        timings = time_trainer(methods, batch_size, sequence_length, steps, device, precisions=precision)
+        sampler = MatmulRateSampler(str(resolve_device(device)), precision)
+        timings = time_trainer(methods, batch_size, sequence_length, steps, device, precisions=precision, on_round=sampler.sample)
     except ConfigError as error:
         raise _fail(error) from None
+    rates = sampler.rates()
     reference = timings[0].seconds_per_gradient_step
-    table = Table(title=f"Trainer speed, batch {batch_size} x {sequence_length}, device {timings[0].device}")
-    for column in ("method", "precision", "s / gradient step", f"x {timings[0].method} {timings[0].precision}", "ms / action", "hours / 1M env steps*"):
+    table = Table(title=f"Trainer speed, batch {batch_size} x {sequence_length}, {rates.machine}")
+    columns = ("method", "precision", "s / step", f"x {timings[0].method} {timings[0].precision}", "GFLOP / step", "x floor**",
+               "ms / action", "hours / 1M*")
+    for column in columns:
         table.add_column(column, justify="right")
     for timing in timings:
         table.add_row(
@@ -233,11 +239,16 @@ def bench_trainer_command(
             timing.precision,
             f"{timing.seconds_per_gradient_step:.3f}",
             f"{timing.seconds_per_gradient_step / reference:.2f}",
+            f"{timing.gflop_per_gradient_step:,.1f}",
+            f"{timing.seconds_per_gradient_step / rates.floor_seconds(timing.gflop_per_gradient_step, timing.precision):.2f}",
             f"{1000 * timing.seconds_per_action:.1f}",
             f"{timing.hours_per_million_env_steps():.1f}",
         )
     console.print(table)
-    console.print("* 100,000 gradient steps + 500,000 actions; environment stepping and rendering not included (see `minco bench envs`)")
+    console.print("* 1M environment steps: 100,000 gradient steps + 500,000 actions; environment stepping and rendering not "
+                  "included (see `minco bench envs`)")
+    console.print(f"** the step's seconds over its floor, the time its matmul and convolution GFLOP take at this machine's matmul "
+                  f"rate, sampled after every round: {rates.summary}", highlight=False)
     saved = save_timings([dataclasses.asdict(timing) for timing in timings])
     console.print(f"saved to {saved}: `minco run --dry-run` estimates compute from it", highlight=False)
 

@@ -3,7 +3,9 @@
 Every method (at every precision asked for) is timed in the same process on the same random batch,
 taking turns one gradient step at a time, so the ratios are comparable even on a noisy machine; the
 projected hours assume the paper's schedule (100 gradient steps per 1,000 environment steps) and
-leave out environment stepping and rendering, which ``minco bench envs`` measures.
+leave out environment stepping and rendering, which ``minco bench envs`` measures. The warm-up
+step of each agent is the one whose matmul and convolution work is counted (:mod:`.bench_floor`), so
+counting costs no extra step and touches no timed one.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 import torch
 
 from .agent import Agent
+from .bench_floor import counted_gflop
 from .presets import resolve_config
 from .run import resolve_device
 from .world_model import Batch
@@ -33,6 +36,7 @@ class TrainerTiming:
     seconds_per_action: float
     device: str
     precision: str = "fp32"
+    gflop_per_gradient_step: float | None = None
 
     def hours_per_million_env_steps(self, gradient_steps_per_1000_env_steps: int = 100, action_repeat: int = 2) -> float:
         """Training and acting time of a 1M-environment-step run at this speed."""
@@ -49,12 +53,15 @@ def time_trainer(
     device: str = "auto",
     action_dim: int = 6,
     precisions: Sequence[str] = ("fp32",),
+    on_round: Callable[[], None] | None = None,
 ) -> list[TrainerTiming]:
     """Time ``steps`` gradient steps and 50 actions of each method at each precision, taking turns.
 
-    Every agent is built and makes one warm-up step first; then each round gives every agent one
-    gradient step in turn (and, after the training rounds, ten actions each for five rounds), so a
-    change in the machine's speed falls on all of them alike. Each figure is the median over rounds.
+    Every agent is built and makes one warm-up step first, whose GFLOP are counted; then each round
+    gives every agent one gradient step in turn (and, after the training rounds, ten actions each for
+    five rounds), so a change in the machine's speed falls on all of them alike. Each figure is the
+    median over rounds. ``on_round`` is called after each round of gradient steps (``minco bench
+    trainer`` samples the machine's matmul rate there).
     """
     torch_device = resolve_device(device)
     rng = np.random.default_rng(0)
@@ -65,6 +72,7 @@ def time_trainer(
         "is_last": np.zeros((sequence_length, batch_size), np.float32),
     }
     agents: dict[tuple[str, str], tuple[Agent, Batch]] = {}
+    gflop: dict[tuple[str, str], float] = {}
     for method, precision in itertools.product(methods, precisions):
         config = resolve_config(
             method, "toy:reach", 0, {"precision": precision, "schedule.batch_size": batch_size, "schedule.sequence_length": sequence_length}
@@ -72,12 +80,14 @@ def time_trainer(
         torch.manual_seed(0)
         agent = Agent(config, action_dim, torch_device)
         batch = agent.batch_to_device(arrays)
-        agent.train_step(batch, agent_step=0)
+        gflop[(method, precision)] = counted_gflop(functools.partial(agent.train_step, batch, agent_step=0))  # the warm-up
         agents[(method, precision)] = (agent, batch)
     step_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
     for _ in range(steps):
         for key, (agent, batch) in agents.items():
             step_seconds[key].append(timed_seconds(functools.partial(agent.train_step, batch, agent_step=0), torch_device))
+        if on_round is not None:
+            on_round()
     frame = arrays["frames"][0, 0]
     action_seconds: dict[tuple[str, str], list[float]] = {key: [] for key in agents}
     for _ in range(_ACTING_ROUNDS):
@@ -92,6 +102,7 @@ def time_trainer(
             statistics.median(action_seconds[(method, precision)]),
             str(torch_device),
             precision,
+            gflop[(method, precision)],
         )
         for method, precision in agents
     ]

@@ -74,6 +74,7 @@ class Contender:
 class ContenderResult:
     contender: Contender
     seconds: list[float] = field(default_factory=list)
+    gflop: float | None = None  # the matmul and convolution work of one step, counted on the warm-up
 
     @property
     def median(self) -> float:
@@ -183,8 +184,10 @@ def worker_main(spec_json: str) -> None:
         step = _authors_step(Path(spec["path"]), spec["threads"], spec["device"])
     else:
         step = _minco_step(contender.method, contender.precision, spec["threads"], spec["device"])
-    step()  # warm-up: first-call allocations and kernel selection
-    print(json.dumps({"ready": time.perf_counter() - start}), flush=True)
+    from .bench_floor import counted_gflop
+
+    gflop = counted_gflop(step)  # the warm-up (first-call allocations and kernel selection), its work counted
+    print(json.dumps({"ready": time.perf_counter() - start, "gflop": gflop}), flush=True)
     for line in sys.stdin:
         if line.strip() != "step":
             break
@@ -247,7 +250,7 @@ def compare(
         for result in results:
             worker = _Worker(result.contender, spec)
             workers.append(worker)
-            worker.read()  # "ready": built and warmed up
+            result.gflop = float(worker.read()["gflop"])  # "ready": built and warmed up
         for round_index in range(rounds):
             for offset in range(len(workers)):
                 index = (round_index + offset) % len(workers)

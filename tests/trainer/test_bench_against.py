@@ -3,7 +3,8 @@
 The stand-in has the module layout and the calls the harness uses (``common.utils.set_gpu_mode``,
 ``minco.minco.MInCo`` with ``buffer.push`` and ``train_agent``); each step appends to a log which
 worker ran and with which allocator environment, so the test sees the interleaving and that each
-worker started with its allocator.
+worker started with its allocator; each step multiplies one pair of matrices, whose work the
+workers count.
 """
 
 import json
@@ -25,6 +26,7 @@ def _standin_checkout(root, log):
     (root / "common/utils.py").write_text("def set_gpu_mode(mode, gpu_id=0):\n    pass\n")
     (root / "minco/minco.py").write_text(textwrap.dedent(f"""
         import json, os
+        import torch
         import wandb  # the harness stubs it
         class _Buffer:
             def __init__(self):
@@ -36,6 +38,7 @@ def _standin_checkout(root, log):
                 assert config.batch_size == 50 and config.cross_inv_dynamics and env.action_space.shape == (6,)
                 self.buffer = _Buffer()
             def train_agent(self):
+                torch.ones(64, 32) @ torch.ones(32, 16)  # the work the harness counts
                 with open({str(log)!r}, "a") as stream:
                     stream.write(json.dumps([os.getpid(), os.environ.get("MALLOC_TRIM_THRESHOLD_"), self.buffer.rows]) + "\\n")
         """))
@@ -48,6 +51,7 @@ def test_contenders_step_in_turn_each_with_its_allocator(tmp_path):
     contenders = [Contender("authors", allocator="system"), Contender("authors", allocator="glibc-tuned")]
     results = compare(contenders, checkout, rounds=3, threads=1)
     assert [len(result.seconds) for result in results] == [3, 3]
+    assert [result.gflop for result in results] == pytest.approx([2 * 64 * 32 * 16 / 1e9] * 2)  # counted on the warm-up
     assert all(second >= 0 for result in results for second in result.seconds)
     steps = [json.loads(line) for line in log.read_text().splitlines()]
     assert len(steps) == 2 * 4  # one warm-up and three timed steps each

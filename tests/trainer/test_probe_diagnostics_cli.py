@@ -107,8 +107,12 @@ def test_bench_trainer_times_each_precision_asked_for(tmp_path, monkeypatch):
     )
     assert result.exit_code == 0, result.output
     assert "bf16" in result.output
+    output = " ".join(result.output.split())
+    assert "over its floor" in output and "float32" in output and "GFLOP/s" in output
     saved = json.loads((tmp_path / CACHE_FILE).read_text())
     assert sorted(entry["precision"] for entry in saved) == ["bf16", "fp32"]
+    # both precisions count the same networks' work
+    assert saved[0]["gflop_per_gradient_step"] == pytest.approx(saved[1]["gflop_per_gradient_step"]) and saved[0]["gflop_per_gradient_step"] > 0
 
 
 def test_bench_trainer_times_methods_in_turn_one_step_at_a_time(monkeypatch):
