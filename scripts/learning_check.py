@@ -29,12 +29,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from minco_cli.allocator import active_allocator, reexec_with_preferred_allocator
 from minco_cli.commands.train import parse_assignments, train_with_progress
 from minco_cli.envs import make_env
+from minco_cli.runner.estimate import planned_gradient_steps
+from minco_cli.trainer.agent import Agent
+from minco_cli.trainer.bench_floor import counted_gflop, matmul_gflop_per_second
 from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import resolve_config
+from minco_cli.trainer.run import resolve_device
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -175,6 +180,40 @@ def random_policy_returns(config: RunConfig, episodes: int, seed: int) -> list[f
     return returns
 
 
+def arithmetic_line(config: RunConfig) -> str:
+    """The least time the run's gradient steps take here: one step's matrix work at the machine's rate.
+
+    The step is counted on a random batch of the run's shape (``bench_floor.counted_gflop``); the
+    rate is float32 matrix products at the run's thread count. Printed before training, so that on a
+    slow machine it is plain at once that the clock, not the step budget, will end training.
+    """
+    env = make_env(config.env, seed=0, mode="eval")
+    action_dim = env.action_dim
+    env.close()
+    device = resolve_device(config.device)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    agent = Agent(config, action_dim, device)
+    length, batch = config.schedule.sequence_length, config.schedule.batch_size
+    rng = np.random.default_rng(0)
+    arrays = {
+        "frames": rng.integers(0, 256, (length, batch, 3, config.env.image_size, config.env.image_size), dtype=np.uint8),
+        "actions": rng.uniform(-1, 1, (length, batch, action_dim)).astype(np.float32),
+        "rewards": rng.uniform(0, 1, (length, batch)).astype(np.float32),
+        "is_last": np.zeros((length, batch), np.float32),
+    }
+    gflop = counted_gflop(lambda: agent.train_step(agent.batch_to_device(arrays), agent_step=0))
+    rate = matmul_gflop_per_second(device)
+    steps = planned_gradient_steps(config.schedule.model_dump())
+    minutes = steps * gflop / rate / 60
+    line = (f"a gradient step is {gflop:.1f} GFLOP of matrix work; at this machine's {rate:.1f} GFLOP/s ({device}, float32, "
+            f"{torch.get_num_threads()} threads) the {steps:,} gradient steps need at least {minutes:.0f} min")
+    budget = config.schedule.wall_clock_budget_minutes
+    if budget is not None and minutes > budget:
+        line += f", more than the {budget:g}-minute clock: the clock, not the step budget, is likely to end training"
+    return line
+
+
 def main() -> int:
     reexec_with_preferred_allocator()  # tcmalloc where installed, as `minco` itself runs
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -198,6 +237,7 @@ def main() -> int:
     random_return = f"{np.mean(random_returns):.1f} +- {np.std(random_returns):.1f}"
     # printed now, not only at the end: the dmc check trains for up to 40 minutes after this
     print(f"random policy return: {random_return} (20 episodes, {random_minutes:.1f} min); training in {run_dir}", flush=True)
+    print(arithmetic_line(config), flush=True)
     summary = train_with_progress(config, run_dir, log_every_s=60.0)
     assert summary is not None  # no stop_at_env_step: train returns only when the run is done
     minutes = (time.monotonic() - start) / 60

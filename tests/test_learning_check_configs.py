@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import pytest
 
+from minco_cli.trainer.bench_floor import counted_gflop
 from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import preset_names, resolve_config
 
@@ -76,4 +78,27 @@ def test_the_random_return_is_printed_before_training_and_a_miss_exits_1(
     monkeypatch.setattr(sys, "argv", ["learning_check.py", "--check", "toy", "--run-dir", str(tmp_path)])
     assert learning_check.main() == 1  # 40.0 is not above 41 + 10
     assert printed_before_training[0].startswith("random policy return: 41.0 +- 1.0 (20 episodes")
+    assert "GFLOP of matrix work" in printed_before_training[0]
     assert "NOT LEARNED: not above 51.0" in capsys.readouterr().out
+
+
+def test_the_arithmetic_line_says_when_the_clock_will_end_training(monkeypatch: pytest.MonkeyPatch) -> None:
+    overrides = {"network.cnn_depth": 8, "network.embedding_size": 256, "network.hidden_size": 16, "network.belief_size": 16,
+                 "schedule.batch_size": 2, "schedule.sequence_length": 4, "schedule.total_env_steps": 1_000,
+                 "schedule.train_every_env_steps": 100, "schedule.train_steps": 3, "schedule.eval_every_env_steps": 500,
+                 "schedule.checkpoint_every_env_steps": 500, "threads": 1}
+    config = resolve_config("minco", "toy:reach", 0, overrides)
+    counted: list[float] = []
+
+    def count(call: Callable[[], object]) -> float:  # the real count, kept for the expected minutes
+        counted.append(counted_gflop(call))
+        return counted[-1]
+
+    monkeypatch.setattr(learning_check, "counted_gflop", count)
+    monkeypatch.setattr(learning_check, "matmul_gflop_per_second", lambda device: 1.0)
+    line = learning_check.arithmetic_line(config)
+    # 1,000 / 100 rounds of 3 steps = 30 steps of the counted work at 1 GFLOP/s
+    assert f"need at least {30 * counted[0] / 60:.0f} min" in line and "the 30 gradient steps" in line
+    assert "clock" not in line  # no wall-clock budget set
+    timed = resolve_config("minco", "toy:reach", 0, {**overrides, "schedule.wall_clock_budget_minutes": 0.001})
+    assert "the clock, not the step budget, is likely to end training" in learning_check.arithmetic_line(timed)

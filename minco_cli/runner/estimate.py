@@ -70,14 +70,18 @@ class Estimate:
     device: str
 
 
+def planned_gradient_steps(schedule: Mapping[str, Any]) -> int:
+    """The gradient steps a run of this ``schedule`` block (a config's, as a mapping) makes in all."""
+    rounds = schedule["total_env_steps"] // schedule["train_every_env_steps"]
+    return rounds * schedule["train_steps"] + schedule.get("model_warmup_steps", 0)
+
+
 def job_seconds(job: Job, timing: Mapping[str, Any]) -> float:
     """Seconds of gradient steps and actions ``job`` needs at ``timing``'s measured speed (at most its
     ``schedule.wall_clock_budget_minutes``, after which training stops)."""
     schedule, env = job.config["schedule"], job.config["env"]
-    rounds = schedule["total_env_steps"] // schedule["train_every_env_steps"]
     scale = (schedule["batch_size"] * schedule["sequence_length"]) / (timing["batch_size"] * timing["sequence_length"])
-    gradient_steps = rounds * schedule["train_steps"] + schedule.get("model_warmup_steps", 0)
-    gradient = gradient_steps * timing["seconds_per_gradient_step"] * scale
+    gradient = planned_gradient_steps(schedule) * timing["seconds_per_gradient_step"] * scale
     actions = schedule["total_env_steps"] // env["action_repeat"] * timing["seconds_per_action"]
     budget_minutes = schedule.get("wall_clock_budget_minutes")
     return gradient + actions if budget_minutes is None else min(gradient + actions, budget_minutes * 60)
