@@ -205,7 +205,7 @@ def bench_trainer_command(
     rounds: Annotated[int, typer.Option(min=1, help="with --against: interleaved rounds (the median is reported)")] = 5,
     threads: Annotated[int, typer.Option(min=1, help="with --against: torch threads of every trainer")] = 2,
 ) -> None:
-    """Seconds per gradient step and per action for each method, and the hours a 1M-step run would take."""
+    """Seconds per gradient step and per action, each step's time over this machine's floor, and hours per 1M steps, by method."""
     from minco_cli.trainer.bench import time_trainer  # imports torch
     from minco_cli.trainer.bench_floor import MatmulRateSampler
     from minco_cli.trainer.run import resolve_device
