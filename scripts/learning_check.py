@@ -36,6 +36,7 @@ from minco_cli.commands.train import parse_assignments, train_with_progress
 from minco_cli.envs import make_env
 from minco_cli.runner.estimate import planned_gradient_steps
 from minco_cli.trainer.agent import Agent
+from minco_cli.trainer.bench import random_batch_arrays
 from minco_cli.trainer.bench_floor import counted_gflop, matmul_gflop_per_second
 from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import resolve_config
@@ -194,14 +195,7 @@ def arithmetic_line(config: RunConfig) -> str:
     if config.threads:
         torch.set_num_threads(config.threads)
     agent = Agent(config, action_dim, device)
-    length, batch = config.schedule.sequence_length, config.schedule.batch_size
-    rng = np.random.default_rng(0)
-    arrays = {
-        "frames": rng.integers(0, 256, (length, batch, 3, config.env.image_size, config.env.image_size), dtype=np.uint8),
-        "actions": rng.uniform(-1, 1, (length, batch, action_dim)).astype(np.float32),
-        "rewards": rng.uniform(0, 1, (length, batch)).astype(np.float32),
-        "is_last": np.zeros((length, batch), np.float32),
-    }
+    arrays = random_batch_arrays(config.schedule.sequence_length, config.schedule.batch_size, action_dim, config.env.image_size)
     gflop = counted_gflop(lambda: agent.train_step(agent.batch_to_device(arrays), agent_step=0))
     rate = matmul_gflop_per_second(device)
     steps = planned_gradient_steps(config.schedule.model_dump())

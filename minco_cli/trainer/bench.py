@@ -64,13 +64,7 @@ def time_trainer(
     trainer`` samples the machine's matmul rate there).
     """
     torch_device = resolve_device(device)
-    rng = np.random.default_rng(0)
-    arrays: dict[str, np.ndarray] = {
-        "frames": rng.integers(0, 256, (sequence_length, batch_size, 3, 64, 64), dtype=np.uint8),
-        "actions": rng.uniform(-1, 1, (sequence_length, batch_size, action_dim)).astype(np.float32),
-        "rewards": rng.uniform(0, 1, (sequence_length, batch_size)).astype(np.float32),
-        "is_last": np.zeros((sequence_length, batch_size), np.float32),
-    }
+    arrays = random_batch_arrays(sequence_length, batch_size, action_dim)
     agents: dict[tuple[str, str], tuple[Agent, Batch]] = {}
     gflop: dict[tuple[str, str], float] = {}
     for method, precision in itertools.product(methods, precisions):
@@ -106,6 +100,17 @@ def time_trainer(
         )
         for method, precision in agents
     ]
+
+
+def random_batch_arrays(sequence_length: int, batch_size: int, action_dim: int, image_size: int = 64) -> dict[str, np.ndarray]:
+    """A replay sample's arrays filled with random frames, actions and rewards (seed 0), for timing and counting a step."""
+    rng = np.random.default_rng(0)
+    return {
+        "frames": rng.integers(0, 256, (sequence_length, batch_size, 3, image_size, image_size), dtype=np.uint8),
+        "actions": rng.uniform(-1, 1, (sequence_length, batch_size, action_dim)).astype(np.float32),
+        "rewards": rng.uniform(0, 1, (sequence_length, batch_size)).astype(np.float32),
+        "is_last": np.zeros((sequence_length, batch_size), np.float32),
+    }
 
 
 _ACTING_ROUNDS = 5
