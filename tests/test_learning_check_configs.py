@@ -4,32 +4,19 @@ into a learning run)."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
+from script_modules import load_script
 
 from minco_cli.trainer.bench_floor import counted_gflop
 from minco_cli.trainer.config import RunConfig
 from minco_cli.trainer.presets import preset_names, resolve_config
 
-SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "learning_check.py"
-
-
-def _load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("learning_check", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up while being built
-    spec.loader.exec_module(module)
-    return module
-
-
-learning_check = _load_script()
+learning_check = load_script("learning_check")
 
 
 def _dotted(config: RunConfig, key: str) -> Any:

@@ -3,23 +3,16 @@ it reads, trains only what it says it trains, and leaves the run on disk as it w
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from script_modules import load_script
 
 from minco_cli.trainer.run import train
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "probe_checkpoint.py"
-spec = importlib.util.spec_from_file_location("probe_checkpoint", SCRIPT)
-assert spec is not None and spec.loader is not None
-probes = importlib.util.module_from_spec(spec)
-sys.modules[spec.name] = probes
-spec.loader.exec_module(probes)
+probes = load_script("probe_checkpoint")
 
 
 @pytest.fixture(scope="module")
