@@ -30,15 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-# The checks' pass marks, a uniformly random policy's mean + max(10, 3 std) over the 20 episodes
-# that scripts/learning_check.py draws (the returns are in docs/learning-check-dmc.md; the video
-# background does not change them). Task names are the score files', without their "dmc_".
+# The pass marks that scripts/learning_check.py printed on these tasks: a uniformly random policy's
+# mean + max(10, 3 std) over its 20 episodes (docs/learning-check-dmc.md; the video background does
+# not change the returns). Task names are the score files', without their "dmc_".
 DEFAULT_MARKS: dict[str, float] = {
     "cartpole_balance": 536.9,
     "cartpole_swingup": 143.2,
     "cheetah_run": 17.5,
     "finger_spin": 10.4,
-    "walker_stand": 178.7,
+    "walker_stand": 178.8,
     "walker_walk": 67.4,
 }
 DEFAULT_STEPS = (10_000, 20_000, 50_000, 100_000)
