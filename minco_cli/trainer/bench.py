@@ -35,8 +35,8 @@ class TrainerTiming:
     seconds_per_gradient_step: float
     seconds_per_action: float
     device: str
+    gflop_per_gradient_step: float
     precision: str = "fp32"
-    gflop_per_gradient_step: float | None = None
 
     def hours_per_million_env_steps(self, gradient_steps_per_1000_env_steps: int = 100, action_repeat: int = 2) -> float:
         """Training and acting time of a 1M-environment-step run at this speed."""
@@ -95,8 +95,8 @@ def time_trainer(
             statistics.median(step_seconds[(method, precision)]),
             statistics.median(action_seconds[(method, precision)]),
             str(torch_device),
-            precision,
             gflop[(method, precision)],
+            precision,
         )
         for method, precision in agents
     ]

@@ -8,7 +8,7 @@ is nothing to win (``docs/benchmarks.md``) and ``auto`` leaves it off.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
 
@@ -24,7 +24,7 @@ def prefetch_enabled(setting: str, device: torch.device) -> bool:
     return setting == "on"
 
 
-def round_batches(make: Callable[[], Item], count: int, stop: Callable[[], bool], ahead: bool) -> Iterator[Item]:
+def round_batches(make: Callable[[], Item], count: int, stop: Callable[[], bool], ahead: bool) -> Generator[Item, None, None]:
     """Up to ``count`` results of ``make()``, in call order, ending early once ``stop()`` is true.
 
     ``stop`` is asked before each item, as a loop that calls ``make`` itself would ask it. With

@@ -89,7 +89,8 @@ def test_cli_bad_input_exits_2_with_the_setting_named(args, message):
 def test_bench_trainer_projects_hours_and_prints_a_row_per_method():
     from minco_cli.trainer.bench import TrainerTiming
 
-    timing = TrainerTiming("minco", 50, 50, seconds_per_gradient_step=1.0, seconds_per_action=0.0072, device="cpu")
+    timing = TrainerTiming("minco", 50, 50, seconds_per_gradient_step=1.0, seconds_per_action=0.0072, device="cpu",
+                           gflop_per_gradient_step=100.0)
     # 100,000 gradient steps + 500,000 actions
     assert timing.hours_per_million_env_steps() == pytest.approx((100_000 * 1.0 + 500_000 * 0.0072) / 3600)
     result = CliRunner().invoke(
