@@ -100,8 +100,9 @@ def task_table(curves: list[Curve], task: str, mark: float, steps: tuple[int, ..
     header = ["method", "runs", "logged from", *(f"return at {step:,}" for step in steps),
               f"first step >= {mark:g}: median (range)", "never"]
     rows = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
-    for method in sorted({curve.method for curve in curves if curve.task == task}):
-        runs = [curve for curve in curves if curve.task == task and curve.method == method]
+    on_task = [curve for curve in curves if curve.task == task]
+    for method in sorted({curve.method for curve in on_task}):
+        runs = [curve for curve in on_task if curve.method == method]
         near = [[value for run in runs if (value := return_near(run, step)) is not None] for step in steps]
         reached = [step for run in runs if (step := first_reaching(run, mark)) is not None]
         first = f"{np.median(reached):,.0f} ({min(reached):,} - {max(reached):,})" if reached else "-"
@@ -138,10 +139,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {args.path}: {error}", file=sys.stderr)
         return 2
     known = {curve.task for curve in curves}
+    unknown = [task for task in marks if task not in known]
+    if unknown:  # before any table, so that a typo does not leave half the output printed
+        print(f"error: no task {', '.join(map(repr, unknown))} in the score files; they have {', '.join(sorted(known))}",
+              file=sys.stderr)
+        return 2
     for task, mark in marks.items():
-        if task not in known:
-            print(f"error: no task {task!r} in the score files; they have {', '.join(sorted(known))}", file=sys.stderr)
-            return 2
         print(f"\n{task} (mark {mark:g})\n")
         print("\n".join(task_table(curves, task, mark, steps)))
     return 0

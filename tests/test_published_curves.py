@@ -60,8 +60,10 @@ def test_main_prints_the_tables_and_names_what_is_wrong(checkout: Path, tmp_path
     assert published_curves.main([str(checkout), "--mark", "dmc_cartpole_balance=536.9", "--at", "20000"]) == 0
     assert "| fast | 2 | 0 | 550 ± 50 | 15,000 (10,000 - 20,000) | 0 |" in capsys.readouterr().out
 
-    assert published_curves.main([str(checkout), "--mark", "walker_walk=67.4"]) == 2
-    assert "no task 'walker_walk' in the score files; they have cartpole_balance" in capsys.readouterr().err
+    assert published_curves.main([str(checkout), "--mark", "cartpole_balance=536.9", "--mark", "walker_walk=67.4"]) == 2
+    printed = capsys.readouterr()
+    assert "no task 'walker_walk' in the score files; they have cartpole_balance" in printed.err
+    assert printed.out == ""  # no table before the error
 
     empty = tmp_path / "empty"
     empty.mkdir()
